@@ -1,0 +1,11 @@
+"""Benchmarks run by ``drillid bench``: one module per case, registered in :data:`CASES`.
+
+A case is a function ``run(quick: bool) -> dict`` returning JSON-ready results that include a
+``"rows"`` list of ``{"metric", "value", "unit", "target", "ok"}`` for the table. Ratios are
+computed between numbers measured in the same run.
+"""
+
+#: case name -> "module:function"
+CASES: dict[str, str] = {
+    "B1": "drillid.bench.integrator:run",
+}

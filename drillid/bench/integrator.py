@@ -1,0 +1,113 @@
+"""Case B1: the compiled integrator on the paper's field string (issue 2).
+
+Field string, 100 elements, m = 10 modes, top speed 12.6 rad/s, the paper's hysteretic law,
+2000 s simulated, output at 50 Hz. Measured in one run: wall time of the ``paper`` scheme and of
+the default scheme (best of ``repeats``), compile time cold (empty cache) and cached, and each
+scheme's gamma and period against a converged reference (``paper`` at dt = 0.064 ms).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+
+from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING
+from drillid.model.params_io import ModelParameters
+from drillid.model.string import StringDescription
+from drillid.simulate import compiler
+from drillid.simulate.runner import Simulator
+from drillid.simulate.schemes import DEFAULT_SCHEME
+
+OMEGA = 12.6
+TARGET_DEFAULT_S = 0.15
+TARGET_PAPER_S = 1.0
+TARGET_ACCURACY = 0.005
+
+
+def _best_of(simulator: Simulator, duration: float, values, repeats: int):
+    best = None
+    for _ in range(repeats):
+        result = simulator.run(OMEGA, duration, values)
+        if best is None or result.wall_s < best.wall_s:
+            best = result
+    return best
+
+
+def run(quick: bool = False) -> dict:
+    duration = 200.0 if quick else 2000.0
+    repeats = 2 if quick else 5
+    string = StringDescription.from_toml(DEFAULT_STRING)
+    parameters = ModelParameters.read(DEFAULT_PARAMS)
+    law, values = parameters.law, parameters.values
+
+    # Cold compile: an empty cache folder and nothing loaded in this process.
+    previous_cache = os.environ.get("DRILLID_CACHE_DIR")
+    with tempfile.TemporaryDirectory() as empty:
+        os.environ["DRILLID_CACHE_DIR"] = empty
+        compiler.clear_loaded()
+        started = time.perf_counter()
+        Simulator(string, law).compiled  # noqa: B018 - builds the library
+        cold = time.perf_counter() - started
+        compiler.clear_loaded()
+        started = time.perf_counter()
+        Simulator(string, law).compiled  # noqa: B018 - loads it from the disk cache
+        cached = time.perf_counter() - started
+    if previous_cache is None:
+        os.environ.pop("DRILLID_CACHE_DIR", None)
+    else:
+        os.environ["DRILLID_CACHE_DIR"] = previous_cache
+    compiler.clear_loaded()
+
+    reference = Simulator(string, law, scheme="paper", dt=0.064e-3).run(OMEGA, duration, values)
+    reference_metrics = reference.metrics()
+    schemes = {}
+    for name in (DEFAULT_SCHEME, "paper"):
+        simulator = Simulator(string, law, scheme=name)
+        simulator.run(OMEGA, 10.0, values)  # compile and warm up outside the timing
+        best = _best_of(simulator, duration, values, repeats)
+        metrics = best.metrics()
+        schemes[name] = {
+            "dt_s": best.dt_s,
+            "wall_s": best.wall_s,
+            "ns_per_step": 1e9 * best.wall_s / best.stats["steps"],
+            "evaluations_per_step": best.stats["evaluations_per_step"],
+            "gamma": metrics.gamma,
+            "period_s": metrics.period_s,
+            "gamma_error": metrics.gamma / reference_metrics.gamma - 1,
+            "period_error": metrics.period_s / reference_metrics.period_s - 1,
+        }
+    default = schemes[DEFAULT_SCHEME]
+    paper = schemes["paper"]
+    scale = 2000.0 / duration  # targets are per 2000 s simulated
+    rows = [
+        {"metric": f"{DEFAULT_SCHEME} wall per 2000 s", "value": default["wall_s"] * scale,
+         "unit": "s", "target": f"<= {TARGET_DEFAULT_S}",
+         "ok": default["wall_s"] * scale <= TARGET_DEFAULT_S},
+        {"metric": "paper wall per 2000 s", "value": paper["wall_s"] * scale, "unit": "s",
+         "target": f"<= {TARGET_PAPER_S}", "ok": paper["wall_s"] * scale <= TARGET_PAPER_S},
+        {"metric": "speed-up default / paper", "value": paper["wall_s"] / default["wall_s"],
+         "unit": "x", "target": "", "ok": True},
+    ]
+    for name, entry in schemes.items():
+        for quantity in ("gamma", "period"):
+            error = entry[f"{quantity}_error"]
+            rows.append({"metric": f"{name} {quantity} vs reference", "value": 100 * error,
+                         "unit": "%", "target": f"|.| <= {100 * TARGET_ACCURACY}",
+                         "ok": abs(error) <= TARGET_ACCURACY})
+    rows += [
+        {"metric": "compile, cold", "value": cold, "unit": "s", "target": "", "ok": True},
+        {"metric": "compile, cached", "value": cached, "unit": "s", "target": "", "ok": True},
+    ]
+    return {
+        "case": "B1",
+        "description": "field string, 100 elements, 10 modes, 12.6 rad/s, paper law, "
+                       f"{duration:g} s, 50 Hz output",
+        "duration_s": duration,
+        "reference": {"scheme": "paper", "dt_s": 0.064e-3, "gamma": reference_metrics.gamma,
+                      "period_s": reference_metrics.period_s, "wall_s": reference.wall_s},
+        "schemes": schemes,
+        "compile_cold_s": cold,
+        "compile_cached_s": cached,
+        "rows": rows,
+    }

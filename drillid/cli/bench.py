@@ -1,0 +1,80 @@
+"""``drillid bench``: benchmarks, printed as a table and written as JSON."""
+
+from __future__ import annotations
+
+import importlib
+import platform
+from pathlib import Path
+
+import click
+
+from drillid import __version__
+from drillid.bench import CASES
+from drillid.cli.common import reports_errors, write_json
+
+
+@click.command()
+@click.option("--cases", default=",".join(CASES), show_default=True,
+              help="Comma-separated case names.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Write all results to this JSON file.")
+@click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None, help="Write the tables as a Markdown page (e.g. docs/benchmarks.md).")
+@click.option("--quick", is_flag=True, help="Shorter runs (numbers are indicative only).")
+@reports_errors
+def bench(cases: str, json_path: Path | None, markdown_path: Path | None, quick: bool) -> None:
+    """Run the benchmark cases and print a table of measured numbers against targets."""
+    names = [c.strip() for c in cases.split(",") if c.strip()]
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise click.BadParameter(f"unknown case(s) {', '.join(unknown)}; known: "
+                                 f"{', '.join(CASES)}", param_hint="--cases")
+    results = {"drillid": __version__, "machine": platform.machine(),
+               "python": platform.python_version(), "quick": quick, "cases": {}}
+    for name in names:
+        module_name, attribute = CASES[name].split(":")
+        click.echo(f"running {name} ...", err=True)
+        result = getattr(importlib.import_module(module_name), attribute)(quick=quick)
+        results["cases"][name] = result
+        click.echo(format_table(name, result["rows"]))
+    if json_path is not None:
+        write_json(json_path, results)
+        click.echo(f"wrote {json_path}")
+    if markdown_path is not None:
+        markdown_path.parent.mkdir(parents=True, exist_ok=True)
+        markdown_path.write_text(format_markdown(results, names))
+        click.echo(f"wrote {markdown_path}")
+
+
+def format_table(name: str, rows: list[dict]) -> str:
+    width = max(len(r["metric"]) for r in rows)
+    lines = [f"{name}", f"  {'metric':<{width}}  {'value':>12}  {'unit':<5}  target       ok"]
+    for row in rows:
+        value = row["value"]
+        text = f"{value:12.4g}" if isinstance(value, int | float) else f"{value!s:>12}"
+        lines.append(f"  {row['metric']:<{width}}  {text}  {row['unit']:<5}  "
+                     f"{row['target']!s:<11}  {'yes' if row['ok'] else 'NO'}")
+    return "\n".join(lines)
+
+
+def format_markdown(results: dict, names: list[str]) -> str:
+    command = "drillid bench" + (" --quick" if results["quick"] else "")
+    lines = [
+        "# Benchmarks",
+        "",
+        f"Written by `{command} --markdown docs/benchmarks.md` (drillid {results['drillid']}, "
+        f"{results['machine']}, Python {results['python']}); do not edit by hand. Every ratio "
+        "compares numbers measured in the same run.",
+        "",
+    ]
+    for name in names:
+        result = results["cases"][name]
+        lines += [f"## {name}", "", result.get("description", ""), "",
+                  "| metric | value | unit | target | met |", "|---|---:|---|---|---|"]
+        for row in result["rows"]:
+            value = row["value"]
+            text = f"{value:.4g}" if isinstance(value, int | float) else str(value)
+            lines.append(f"| {row['metric']} | {text} | {row['unit']} | {row['target']} | "
+                         f"{'yes' if row['ok'] else 'no'} |")
+        lines.append("")
+    return "\n".join(lines)

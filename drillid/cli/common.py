@@ -1,0 +1,82 @@
+"""Helpers shared by the CLI commands: error reporting, paths, JSON output."""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from drillid.errors import DrillidError
+
+REPOSITORY_ROOT = Path(__file__).resolve().parents[2]
+DEFAULT_STRING = REPOSITORY_ROOT / "calibration" / "field_string.toml"
+DEFAULT_PARAMS = REPOSITORY_ROOT / "calibration" / "paper.toml"
+
+
+class DrillidCommandError(click.ClickException):
+    """A library error shown to the user as one message (exit code 2)."""
+
+    exit_code = 2
+
+    def format_message(self) -> str:
+        return self.message
+
+
+def reports_errors(function: Callable) -> Callable:
+    """Turn :class:`DrillidError` into a clean CLI error instead of a traceback."""
+
+    @functools.wraps(function)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return function(*args, **kwargs)
+        except DrillidError as error:
+            raise DrillidCommandError(f"{type(error).__name__}: {error}") from error
+
+    return wrapper
+
+
+def to_jsonable(value: Any) -> Any:
+    """Numbers, arrays and dataclass dicts to plain JSON (NaN and inf become null)."""
+    if isinstance(value, dict):
+        return {str(k): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [to_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return to_jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return to_jsonable(value.item())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_json(path: str | Path, payload: dict) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(to_jsonable(payload), indent=2) + "\n")
+
+
+def parse_range(text: str, name: str = "range") -> tuple[float, float, float | None]:
+    """``"6:27:1"`` -> (6, 27, 1); ``"6:27"`` -> (6, 27, None)."""
+    parts = text.split(":")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise click.BadParameter(f"{name} must look like START:STOP[:STEP], got {text!r}") from None
+    if len(values) not in (2, 3):
+        raise click.BadParameter(f"{name} must look like START:STOP[:STEP], got {text!r}")
+    start, stop = values[0], values[1]
+    step = values[2] if len(values) == 3 else None
+    if not stop > start:
+        raise click.BadParameter(f"{name} {text!r} is empty or reversed: STOP must exceed START")
+    if step is not None and not step > 0:
+        raise click.BadParameter(f"{name} step must be positive, got {step}")
+    return start, stop, step

@@ -1,0 +1,34 @@
+"""``drillid validate``: write docs/validation.md, the paper's numbers next to ours."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, REPOSITORY_ROOT, reports_errors
+
+
+@click.command()
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
+              default=REPOSITORY_ROOT / "docs" / "validation.md", show_default=True,
+              help="Report to write (figures go to figures/ beside it).")
+@click.option("--string", "string_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=DEFAULT_STRING, show_default=True, help="String description file.")
+@click.option("--params", type=click.Path(dir_okay=False, path_type=Path),
+              default=DEFAULT_PARAMS, show_default=True, help="Parameter file.")
+@click.option("--quick", is_flag=True, help="Short runs (for tests); numbers are indicative.")
+@reports_errors
+def validate(out: Path, string_path: Path, params: Path, quick: bool) -> None:
+    """Run the validation cases and write the report (about a minute, more with the sweep)."""
+    from drillid.reports.validation import write_validation
+
+    path = write_validation(out, string_path, params, quick=quick,
+                            extra_sections=_extra_sections(),
+                            progress=lambda message: click.echo(f"validate: {message}"))
+    click.echo(f"wrote {path}")
+
+
+def _extra_sections():
+    """Sections contributed by other capabilities (stochastic model, ...)."""
+    return []

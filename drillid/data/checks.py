@@ -1,0 +1,357 @@
+"""Checks on measurement channels: time axis, finiteness, units, sensor glitches.
+
+Each check either raises :class:`~drillid.errors.DataError` with a message that names the
+problem and the fix, or returns boolean masks of the samples it found suspicious. Suspicious
+samples are masked and reported, never silently repaired: a calibration must not fit a sensor
+glitch, and must not quietly drop data either.
+"""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pandas as pd
+from numpy.lib.stride_tricks import sliding_window_view
+from scipy.ndimage import uniform_filter1d
+from scipy.signal import savgol_filter
+
+from drillid.errors import DataError
+
+logger = logging.getLogger(__name__)
+
+#: Relative deviation of a time step from the median step that still counts as regular sampling.
+#: Loggers write times rounded to a few digits, so exact equality is too strict; 1 % is far below
+#: any real dropout or rate change.
+SAMPLING_TOLERANCE = 0.01
+
+#: 95th percentile of |speed| above which a channel declared in rad/s is taken to be in rpm.
+#: 60 rad/s is about 570 rpm, beyond any drill string or lab rig, while typical rpm readings
+#: (60-200 rpm) exceed it.
+RPM_SUSPICION_RAD_S = 60.0
+
+
+def check_time(time: np.ndarray) -> None:
+    """Check the time axis is finite and strictly increasing.
+
+    Raises
+    ------
+    DataError
+        Naming the first non-finite sample, the first duplicated time or the first step backwards
+        (its index and time).
+    """
+    bad = ~np.isfinite(time)
+    if bad.any():
+        index = int(np.flatnonzero(bad)[0])
+        raise DataError(
+            f"time column has {int(bad.sum())} non-finite value(s), first at index {index}; "
+            "time cannot be masked, fix or drop those rows"
+        )
+    if time.size < 2:
+        raise DataError(f"the record has {time.size} sample(s); at least 2 are needed")
+    step = np.diff(time)
+    duplicates = np.flatnonzero(step == 0)
+    if duplicates.size:
+        index = int(duplicates[0]) + 1
+        raise DataError(
+            f"duplicate times: {duplicates.size} sample(s) repeat the previous time, first at "
+            f"index {index} (t = {time[index]:.6g} s); remove duplicated rows"
+        )
+    backwards = np.flatnonzero(step < 0)
+    if backwards.size:
+        index = int(backwards[0]) + 1
+        raise DataError(
+            f"time is not strictly increasing: it goes backwards at index {index} "
+            f"(t = {time[index]:.6g} s after {time[index - 1]:.6g} s), {backwards.size} time(s) "
+            "in all; sort the rows or split the record where the logger restarted"
+        )
+
+
+def sampling_rate(time: np.ndarray, tolerance: float = SAMPLING_TOLERANCE) -> tuple[float, bool]:
+    """Return ``(rate_hz, regular)`` from the median time step.
+
+    ``regular`` is False when any step deviates from the median step by more than
+    ``tolerance`` times the median step (a dropout, a rate change, jitter).
+    """
+    step = np.diff(time)
+    median_step = float(np.median(step))
+    regular = bool(np.all(np.abs(step - median_step) <= tolerance * median_step))
+    return 1.0 / median_step, regular
+
+
+def describe_irregularity(time: np.ndarray) -> str:
+    """One sentence on the worst irregular step, for error messages."""
+    step = np.diff(time)
+    median_step = float(np.median(step))
+    worst = int(np.argmax(np.abs(step - median_step)))
+    count = int(np.sum(np.abs(step - median_step) > SAMPLING_TOLERANCE * median_step))
+    return (
+        f"{count} step(s) deviate from the median step {median_step:.6g} s by more than "
+        f"{SAMPLING_TOLERANCE:.0%}; the worst is {step[worst]:.6g} s at index {worst + 1} "
+        f"(t = {time[worst + 1]:.6g} s)"
+    )
+
+
+def resample_uniform(
+    frame: pd.DataFrame, masks: dict[str, np.ndarray], rate_hz: float
+) -> tuple[pd.DataFrame, dict[str, np.ndarray]]:
+    """Linearly interpolate every channel onto a uniform grid at ``rate_hz``.
+
+    Linear interpolation adds no overshoot, which matters for a speed that sits at zero during
+    stick. It is not an anti-alias filter: resample to a rate no lower than the data's own, and
+    low-pass afterwards if needed. Non-finite samples are skipped when interpolating, and a new
+    sample inherits a mask when either of its two bracketing original samples is masked.
+    """
+    if not np.isfinite(rate_hz) or rate_hz <= 0:
+        raise DataError(f"resample_hz must be a positive number, got {rate_hz}")
+    time = frame["time_s"].to_numpy()
+    count = int(np.floor((time[-1] - time[0]) * rate_hz + 1e-9)) + 1
+    grid = time[0] + np.arange(count) / rate_hz
+    out = {"time_s": grid}
+    for name in frame.columns:
+        if name == "time_s":
+            continue
+        values = frame[name].to_numpy()
+        finite = np.isfinite(values)
+        if finite.sum() < 2:
+            out[name] = np.full(count, np.nan)
+            continue
+        out[name] = np.interp(grid, time[finite], values[finite])
+    right = np.clip(np.searchsorted(time, grid, side="left"), 0, time.size - 1)
+    left = np.clip(right - 1, 0, time.size - 1)
+    exact = time[right] == grid
+    new_masks = {}
+    for reason, mask in masks.items():
+        hit = mask[right] | (mask[left] & ~exact)
+        new_masks[reason] = hit
+    return pd.DataFrame(out), new_masks
+
+
+def check_speed_units(frame: pd.DataFrame, sources: dict[str, str]) -> None:
+    """Refuse angular speeds whose size says they were recorded in rpm, not rad/s.
+
+    Parameters
+    ----------
+    frame
+        Canonical frame in SI units.
+    sources
+        Canonical column name -> source column name, used to spell the fix.
+
+    Raises
+    ------
+    DataError
+        If the 95th percentile of |speed| exceeds :data:`RPM_SUSPICION_RAD_S`; the message shows
+        the ``NAME:rpm`` mapping that fixes it. (A torque in kN m declared as N m cannot be told
+        apart from a large rig's torque, so torque is deliberately not checked.)
+    """
+    for name, key in (("bit_speed_rad_s", "bit_speed"), ("top_speed_rad_s", "top_speed")):
+        if name not in frame:
+            continue
+        values = np.abs(frame[name].to_numpy())
+        values = values[np.isfinite(values)]
+        if values.size == 0:
+            continue
+        level = float(np.percentile(values, 95))
+        if level > RPM_SUSPICION_RAD_S:
+            source = sources.get(name, name)
+            raise DataError(
+                f"{name}: 95th percentile of |speed| is {level:.4g} rad/s "
+                f"({level * 60 / (2 * np.pi):.4g} rpm if it were rad/s), implausible for a drill "
+                f"string; the channel looks like it is in rpm. Declare the unit with "
+                f"--columns '{key}={source}:rpm', or pass check_units=False if it is really "
+                "rad/s"
+            )
+
+
+def _odd_window(window_s: float, sample_rate_hz: float, minimum: int) -> int:
+    samples = max(minimum, int(round(window_s * sample_rate_hz)))
+    return samples + 1 - samples % 2
+
+
+def find_spikes(
+    values: np.ndarray,
+    sample_rate_hz: float,
+    window_s: float = 0.075,
+    threshold: float = 6.0,
+    chunk: int = 200_000,
+) -> np.ndarray:
+    """Hampel filter: flag samples far from their local median.
+
+    A sample is a spike when ``|x - median| > threshold * 1.4826 * MAD``, median and MAD (median
+    absolute deviation about that median) taken over a centred window. 1.4826 makes the MAD a
+    standard deviation for Gaussian noise, so ``threshold = 6`` is a six-sigma test that clean
+    noise essentially never fails, while the median ignores the spike itself.
+
+    Parameters
+    ----------
+    values
+        One channel; non-finite samples are never flagged here (they are flagged as ``nan``).
+    sample_rate_hz
+        Sample rate, to turn ``window_s`` into samples.
+    window_s
+        Window length. It must be several times a spike's width (about 10 ms on the UFRJ rig,
+        whose spikes are short dips) so the median is not dragged by the spike, yet short against
+        a stick-slip cycle so the signal's own swing does not inflate the MAD. 75 ms finds 32 of
+        the 33 isolated top-speed dips of the UFRJ record and nothing on its clean channels.
+    threshold
+        Number of robust standard deviations.
+    chunk
+        Samples processed at a time, bounding memory for long records.
+
+    Returns
+    -------
+    numpy.ndarray
+        Boolean mask, True at spikes.
+    """
+    window = _odd_window(window_s, sample_rate_hz, 11)
+    half = window // 2
+    finite = np.isfinite(values)
+    if finite.sum() < window:
+        return np.zeros(values.size, dtype=bool)
+    filled = fill_gaps(values)
+    # Reflecting (not repeating) the ends keeps the first and last windows' spread honest.
+    padded = np.pad(filled, half, mode="reflect")
+    spread = float(np.median(np.abs(filled - np.median(filled))))
+    scales: list[np.ndarray] = []
+    medians: list[np.ndarray] = []
+    for start in range(0, values.size, chunk):
+        stop = min(values.size, start + chunk)
+        windows = sliding_window_view(padded[start : stop + 2 * half], window)
+        median = np.median(windows, axis=1)
+        mad = np.median(np.abs(windows - median[:, None]), axis=1)
+        scales.append(1.4826 * mad)
+        medians.append(median)
+    scale = np.concatenate(scales)
+    median = np.concatenate(medians)
+    # A MAD from a few dozen samples is itself noisy and now and then far below the true noise
+    # level, which would turn ordinary noise into "spikes". Half the record's typical local scale
+    # is a floor that only real outliers clear; a tiny absolute floor covers flat signals.
+    floor = max(0.5 * float(np.median(scale)), 1e-9 * spread, np.finfo(float).tiny)
+    scale = np.maximum(scale, floor)
+    return (np.abs(filled - median) > threshold * scale) & finite
+
+
+def find_stuck(
+    values: np.ndarray, sample_rate_hz: float, min_duration_s: float = 0.5
+) -> np.ndarray:
+    """Flag runs where a channel repeats exactly the same value for ``min_duration_s`` or longer.
+
+    A live sensor always carries some noise, so a derivative that is exactly zero for half a
+    second means a frozen logger, a saturated or disconnected channel, or a hold-last-value gap
+    fill. (A bit in stick shows a *measured* speed near, but not exactly, zero.)
+    """
+    same = np.zeros(values.size, dtype=bool)
+    same[1:] = values[1:] == values[:-1]
+    # A run of n equal steps covers n + 1 samples: mark the sample before each equal step too.
+    same[:-1] |= same[1:]
+    return _long_runs(same, int(np.ceil(min_duration_s * sample_rate_hz)))
+
+
+def find_erratic(
+    values: np.ndarray,
+    sample_rate_hz: float,
+    factor: float = 7.0,
+    smooth_s: float = 0.05,
+    window_s: float = 0.2,
+    min_duration_s: float = 0.5,
+) -> np.ndarray:
+    """Flag long stretches where a channel is far rougher than it usually is.
+
+    The roughness is the RMS, over ``window_s``, of the residual left after a local quadratic fit
+    (Savitzky-Golay, ``smooth_s`` long); it is divided by its median over the record. Removing the
+    local quadratic first means steep but smooth slip ramps do not count as rough; what remains is
+    noise and features narrower than ``smooth_s``. A channel whose roughness stays above
+    ``factor`` times its typical value for at least ``min_duration_s`` is reading nonsense, such
+    as the UFRJ top-speed channel oscillating between +5 and -20 rad/s at about 40 Hz while the
+    bit is stuck. Isolated spikes make only short rough stretches and are left to
+    :func:`find_spikes`.
+    """
+    finite = np.isfinite(values)
+    smooth_window = _odd_window(smooth_s, sample_rate_hz, 5)
+    if finite.sum() < max(smooth_window, 10):
+        return np.zeros(values.size, dtype=bool)
+    filled = fill_gaps(values)
+    residual = filled - savgol_filter(filled, smooth_window, 2)
+    window = _odd_window(window_s, sample_rate_hz, 5)
+    roughness = np.sqrt(np.clip(uniform_filter1d(residual**2, window, mode="nearest"), 0, None))
+    typical = float(np.median(roughness))
+    # A noiseless signal has zero typical roughness; compare against float round-off instead.
+    typical = max(typical, 1e-12 * float(np.max(np.abs(filled))) + np.finfo(float).tiny)
+    rough = roughness > factor * typical
+    return _long_runs(rough, int(np.ceil(min_duration_s * sample_rate_hz))) & finite
+
+
+def _long_runs(mask: np.ndarray, min_length: int) -> np.ndarray:
+    """Keep only runs of True that are at least ``min_length`` samples long."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1)
+    out = np.zeros(mask.size, dtype=bool)
+    for start, stop in zip(starts, stops, strict=True):
+        if stop - start >= min_length:
+            out[start:stop] = True
+    return out
+
+
+def fill_gaps(values: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+    """Return a copy with non-finite (and not ``valid``) samples linearly interpolated.
+
+    Filters and derivatives need a gap-free signal; interpolating across a masked sample keeps
+    it from disturbing its neighbours. The filled values are only a device for filtering: the
+    mask stays, so they are never fitted.
+    """
+    values = np.asarray(values, dtype=np.float64)
+    good = np.isfinite(values)
+    if valid is not None:
+        good &= np.asarray(valid, dtype=bool)
+    if good.all():
+        return values.copy()
+    if not good.any():
+        raise DataError("cannot fill gaps: the channel has no valid sample")
+    index = np.arange(values.size)
+    return np.interp(index, index[good], values[good])
+
+
+def detect_glitches(
+    frame: pd.DataFrame,
+    sample_rate_hz: float,
+    *,
+    spike_window_s: float = 0.075,
+    spike_threshold: float = 6.0,
+    stuck_duration_s: float = 0.5,
+    erratic_factor: float = 7.0,
+    erratic_duration_s: float = 0.5,
+) -> dict[str, np.ndarray]:
+    """Run the spike, stuck and erratic detectors on every channel except time.
+
+    Returns
+    -------
+    dict
+        ``{"spike:<column>": mask, "stuck:<column>": mask, "erratic:<column>": mask}``, one entry
+        per detector and channel, including empty masks so reports can say "none found".
+    """
+    masks: dict[str, np.ndarray] = {}
+    for name in frame.columns:
+        if name == "time_s":
+            continue
+        values = frame[name].to_numpy()
+        masks[f"spike:{name}"] = find_spikes(
+            values, sample_rate_hz, window_s=spike_window_s, threshold=spike_threshold
+        )
+        masks[f"stuck:{name}"] = find_stuck(values, sample_rate_hz, stuck_duration_s)
+        masks[f"erratic:{name}"] = find_erratic(
+            values, sample_rate_hz, factor=erratic_factor, min_duration_s=erratic_duration_s
+        )
+    return masks
+
+
+def describe_mask(mask: np.ndarray, time: np.ndarray) -> str:
+    """Count and time ranges of a mask, for reports (``"120 samples in 3 stretches: ..."``)."""
+    edges = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
+    starts = np.flatnonzero(edges == 1)
+    stops = np.flatnonzero(edges == -1)
+    ranges = ", ".join(
+        f"{time[a]:.3f}-{time[b - 1]:.3f} s" for a, b in zip(starts[:5], stops[:5], strict=True)
+    )
+    more = f" and {starts.size - 5} more" if starts.size > 5 else ""
+    return f"{int(mask.sum())} sample(s) in {starts.size} stretch(es): {ranges}{more}"

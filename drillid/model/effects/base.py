@@ -1,0 +1,223 @@
+"""The effect interface and its registry.
+
+An *effect* is one physical mechanism that changes the bit torque: the paper's hysteresis, a
+static friction peak, viscous drag, rock strength drifting with depth... Each effect is a small
+class with a fixed set of hooks (in the spirit of PyBaMM submodels). The same symbolic
+contribution is used by the law-level fit (Ipopt on measured samples), by the compiled
+integrator (code-generated) and by the diagnosis (added one at a time and scored).
+
+Torque convention: effects work on the **torque on bit** ``tob``, the resisting torque, positive
+for a bit turning forwards, as sensors report it. The string receives ``-tob``.
+
+Hooks, applied in this order by :class:`drillid.model.law.BitRockLaw`:
+
+1. :meth:`Effect.kinematics` may replace the speed and acceleration the law sees (a sensor delay).
+2. :meth:`Effect.speed_factor` multiplies the speed-dependent term of the base law (hysteresis).
+3. :meth:`Effect.extra_torque` adds a torque in N m (static peak, viscous drag).
+4. :meth:`Effect.torque_scale` multiplies the total torque (rock strength, weight on bit).
+
+An effect with ``level = "dynamic"`` acts on the string rather than the law (the measured top
+speed driving the string); it has no law hooks and is applied by the simulation.
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import importlib.util
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar, Literal
+
+import casadi as ca
+
+from drillid.errors import ConfigError
+from drillid.parameters import Parameter, ParameterSet
+
+logger = logging.getLogger(__name__)
+
+SX = ca.SX
+
+
+@dataclass
+class LawInputs:
+    """Symbolic inputs the law is evaluated on.
+
+    Attributes
+    ----------
+    speed
+        Bit speed w [rad/s].
+    acceleration
+        Bit acceleration a [rad/s^2].
+    time
+        Time [s].
+    channels
+        Other measured channels by canonical column name (``wob_N``, ``depth_m``, ...), present
+        when an effect declares it needs them.
+    """
+
+    speed: Any
+    acceleration: Any
+    time: Any
+    channels: dict[str, Any] = field(default_factory=dict)
+
+
+class Effect:
+    """Base class of every effect. Subclasses set the class attributes and override hooks.
+
+    Class attributes
+    ----------------
+    name
+        Registry name (an identifier), for instance ``"stiction"``.
+    summary
+        One sentence: the physical meaning, for reports and ``drillid effects``.
+    parameters
+        The effect's parameters with *local* names; the law prefixes them with ``prefix``.
+    prefix
+        Prepended to the local parameter names to keep them unique; ``None`` means
+        ``name + "_"``.
+    requires
+        Canonical data columns the effect needs (beyond time, speed and torque).
+    level
+        ``"law"`` for a change of the bit-rock law, ``"dynamic"`` for a change of the string's
+        drive (it then only matters to simulations).
+    confounded_with
+        Free text naming what the effect cannot be told apart from, reported by the diagnosis.
+    """
+
+    name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    parameters: ClassVar[ParameterSet] = ParameterSet()
+    prefix: ClassVar[str | None] = None
+    requires: ClassVar[tuple[str, ...]] = ()
+    level: ClassVar[Literal["law", "dynamic"]] = "law"
+    confounded_with: ClassVar[str] = ""
+
+    # ------------------------------------------------------------------ names
+    @classmethod
+    def parameter_prefix(cls) -> str:
+        return cls.name + "_" if cls.prefix is None else cls.prefix
+
+    @classmethod
+    def prefixed_parameters(cls) -> ParameterSet:
+        prefix = cls.parameter_prefix()
+        return ParameterSet.of(p.with_prefix(prefix) for p in cls.parameters)
+
+    @classmethod
+    def local(cls, values: Mapping[str, Any]) -> dict[str, Any]:
+        """The effect's own parameters from a mapping keyed by prefixed names."""
+        prefix = cls.parameter_prefix()
+        return {p.name: values[prefix + p.name] for p in cls.parameters}
+
+    def guess(self, data: Any | None = None) -> dict[str, float]:
+        """Starting values for a fit, local names; data-aware effects may override."""
+        return self.parameters.defaults()
+
+    # ------------------------------------------------------------------ hooks
+    def kinematics(self, inputs: LawInputs, p: Mapping[str, Any]) -> tuple[Any, Any]:
+        return inputs.speed, inputs.acceleration
+
+    def speed_factor(self, inputs: LawInputs, p: Mapping[str, Any]) -> Any:
+        return 1.0
+
+    def extra_torque(self, inputs: LawInputs, p: Mapping[str, Any]) -> Any:
+        return 0.0
+
+    def torque_scale(self, inputs: LawInputs, p: Mapping[str, Any]) -> Any:
+        return 1.0
+
+    def __repr__(self) -> str:
+        return f"<effect {self.name}>"
+
+
+EFFECTS: dict[str, type[Effect]] = {}
+
+
+def register_effect(cls: type[Effect]) -> type[Effect]:
+    """Class decorator adding an effect to the registry under its validated name."""
+    name = getattr(cls, "name", "")
+    if not (isinstance(name, str) and name.isidentifier()):
+        raise ConfigError(f"effect class {cls.__name__} needs a `name` that is an identifier")
+    if not (isinstance(cls, type) and issubclass(cls, Effect)):
+        raise ConfigError(f"{cls!r} is not a subclass of drillid.model.effects.Effect")
+    if name in EFFECTS and EFFECTS[name] is not cls:
+        raise ConfigError(f"an effect named {name!r} is already registered ({EFFECTS[name]})")
+    if cls.level not in ("law", "dynamic"):
+        raise ConfigError(f"effect {name!r}: level must be 'law' or 'dynamic'")
+    if not cls.summary:
+        raise ConfigError(f"effect {name!r} needs a one-line `summary` of its physical meaning")
+    cls.prefixed_parameters()  # validates unique names
+    EFFECTS[name] = cls
+    return cls
+
+
+_plugins_loaded = False
+
+
+def _load_plugins() -> None:
+    """Load effects from installed packages (entry-point group ``drillid.effects``)."""
+    global _plugins_loaded
+    if _plugins_loaded:
+        return
+    _plugins_loaded = True
+    for entry_point in importlib.metadata.entry_points(group="drillid.effects"):
+        try:
+            loaded = entry_point.load()
+        except Exception as error:  # a broken plugin must not break drillid
+            logger.warning("could not load effect plugin %s: %s", entry_point.name, error)
+            continue
+        if isinstance(loaded, type) and issubclass(loaded, Effect):
+            register_effect(loaded)
+
+
+def load_effect_file(path: str | Path) -> list[str]:
+    """Import a user's Python file and register the effects it defines.
+
+    Effects in the file register themselves with ``@register_effect``. Returns their names.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"effect file not found: {path}")
+    before = set(EFFECTS)
+    spec = importlib.util.spec_from_file_location(f"drillid_user_effect_{path.stem}", path)
+    if spec is None or spec.loader is None:
+        raise ConfigError(f"cannot import effect file {path}")
+    module = importlib.util.module_from_spec(spec)
+    try:
+        spec.loader.exec_module(module)
+    except ConfigError:
+        raise
+    except Exception as error:
+        raise ConfigError(f"effect file {path} failed to import: {error}") from error
+    added = sorted(set(EFFECTS) - before)
+    if not added:
+        raise ConfigError(
+            f"effect file {path} registered no effect; decorate your Effect subclass with "
+            "@drillid.model.effects.register_effect"
+        )
+    return added
+
+
+def get_effect(name: str) -> Effect:
+    """An instance of the registered effect ``name`` (clear error listing known names)."""
+    _load_plugins()
+    try:
+        return EFFECTS[name]()
+    except KeyError:
+        raise ConfigError(
+            f"unknown effect {name!r}; known effects: {', '.join(sorted(EFFECTS))}. "
+            "Add your own with --effect-file FILE.py or an installed plugin "
+            "(entry-point group 'drillid.effects')"
+        ) from None
+
+
+def available_effects() -> list[str]:
+    _load_plugins()
+    return sorted(EFFECTS)
+
+
+def parameter(name: str, unit: str, default: float, lower: float, upper: float,
+              citation: str, description: str) -> Parameter:
+    """Shorthand used by effect modules."""
+    return Parameter(name, unit, default, lower, upper, citation, description)

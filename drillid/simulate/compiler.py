@@ -1,0 +1,163 @@
+"""CasADi code generation, compilation with the system C compiler, and an on-disk cache.
+
+The scheme's kernels are generated to C by :class:`casadi.CodeGenerator`, included by the fixed
+driver (``driver.c``) and compiled into one shared library. The library is cached under a key
+made of the generated source, the driver, the compiler and its flags, so a model with the same
+structure (law, effects, scheme, number of modes, input channels) is compiled once per machine;
+the numeric constants (string, damping, time step) and parameter values are run-time inputs and
+never trigger a rebuild.
+
+Cache folder: ``$DRILLID_CACHE_DIR`` or ``~/.cache/drillid/kernels``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import logging
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from drillid.errors import CompileError
+from drillid.simulate.schemes import Kernels
+
+logger = logging.getLogger(__name__)
+
+CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99")
+_loaded: dict[str, CompiledKernels] = {}
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("DRILLID_CACHE_DIR")
+    path = Path(root) if root else Path.home() / ".cache" / "drillid" / "kernels"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def find_compiler() -> str | None:
+    """The C compiler to use: ``$CC`` if set (it may be a missing program), else cc/gcc/clang."""
+    chosen = os.environ.get("CC")
+    if chosen is not None:
+        first = shlex.split(chosen)[0] if chosen.strip() else ""
+        return chosen if first and shutil.which(first) else None
+    for candidate in ("cc", "gcc", "clang"):
+        if shutil.which(candidate):
+            return candidate
+    return None
+
+
+def generate_source(kernels: Kernels) -> str:
+    """C source of the four kernels (CasADi code generation)."""
+    with tempfile.TemporaryDirectory() as folder:
+        generator = ca.CodeGenerator("drillid_kernels.c", {"with_header": False, "verbose": False})
+        for function in kernels.functions():
+            generator.add(function)
+        generator.generate(folder + os.sep)
+        return (Path(folder) / "drillid_kernels.c").read_text()
+
+
+def driver_source() -> str:
+    return resources.files("drillid.simulate").joinpath("driver.c").read_text()
+
+
+@dataclass
+class CompiledKernels:
+    """A loaded shared library exposing ``drillid_run``."""
+
+    path: Path
+    key: str
+    library: ctypes.CDLL
+    n_state: int
+    n_inputs: int
+    n_constants: int
+    compile_seconds: float
+    cached: bool
+
+    def __post_init__(self) -> None:
+        double_p = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+        run = self.library.drillid_run
+        run.restype = ctypes.c_int
+        run.argtypes = [
+            ctypes.c_long, ctypes.c_double, ctypes.c_double, double_p, ctypes.c_double,
+            ctypes.c_long, ctypes.c_double, ctypes.c_double, ctypes.c_int, double_p,
+            double_p, double_p, ctypes.c_double, ctypes.c_int, ctypes.c_double,
+            ctypes.c_long, ctypes.c_double, ctypes.c_double, double_p, double_p,
+        ]
+        self.run = run
+
+
+def compile_kernels(kernels: Kernels) -> CompiledKernels:
+    """Generate, compile (or find in the cache) and load the library for ``kernels``.
+
+    Raises
+    ------
+    CompileError
+        When no C compiler is found or compilation fails; the simulator then falls back to
+        the pure-CasADi path with a warning.
+    """
+    started = time.perf_counter()
+    source = generate_source(kernels)
+    driver = driver_source()
+    compiler = find_compiler()
+    if compiler is None:
+        raise CompileError(
+            "no C compiler found (set CC or install gcc/clang); drillid can run without one, "
+            "much more slowly, through CasADi's virtual machine"
+        )
+    key = hashlib.sha256(
+        "\n".join([source, driver, compiler, " ".join(CFLAGS), ca.__version__, sys.platform])
+        .encode()
+    ).hexdigest()[:20]
+    if key in _loaded:
+        return _loaded[key]
+    folder = cache_dir()
+    library_path = folder / f"drillid_{key}.so"
+    cached = library_path.exists()
+    if not cached:
+        with tempfile.TemporaryDirectory(dir=folder) as build:
+            build_path = Path(build)
+            (build_path / "drillid_kernels.c").write_text(source)
+            (build_path / "driver.c").write_text(driver)
+            output = build_path / "library.so"
+            command = [*shlex.split(compiler), *CFLAGS, "driver.c", "-o", str(output), "-lm"]
+            try:
+                completed = subprocess.run(
+                    command, cwd=build_path, capture_output=True, text=True, timeout=600
+                )
+            except (OSError, subprocess.TimeoutExpired) as error:
+                raise CompileError(f"running the C compiler {compiler!r} failed: {error}") from None
+            if completed.returncode != 0:
+                raise CompileError(
+                    f"the C compiler failed ({' '.join(command)}):\n{completed.stderr[-2000:]}"
+                )
+            # Atomic: parallel workers may build the same library at once.
+            os.replace(output, library_path)
+        logger.info("compiled kernels %s in %.2f s", library_path.name,
+                    time.perf_counter() - started)
+    try:
+        library = ctypes.CDLL(str(library_path))
+    except OSError as error:
+        raise CompileError(f"cannot load compiled kernels {library_path}: {error}") from None
+    compiled = CompiledKernels(
+        path=library_path, key=key, library=library, n_state=kernels.n_state,
+        n_inputs=kernels.n_inputs, n_constants=kernels.n_constants,
+        compile_seconds=time.perf_counter() - started, cached=cached,
+    )
+    _loaded[key] = compiled
+    return compiled
+
+
+def clear_loaded() -> None:
+    """Forget libraries loaded in this process (tests and the cold-compile benchmark)."""
+    _loaded.clear()

@@ -1,0 +1,289 @@
+/* drillid fixed-step driver.
+ *
+ * The physics is not here: it lives in the CasADi-generated kernels included below
+ * (drillid_start, drillid_predict, drillid_residual, drillid_update), generated from the
+ * symbolic law and scheme. This file only loops over time steps, interpolates the inputs,
+ * solves the scalar implicit torque equation of every step to tolerance with a safeguarded
+ * Newton iteration, and records the output grid.
+ *
+ * The residual R(T) is monotone increasing in T, so a bracket [lo, hi] is kept from the sign of
+ * R at every iterate; a Newton step that leaves the bracket (or has a non-positive slope) is
+ * replaced by bisection. This converges for any start, and in about two iterations per step
+ * when warm-started from the previous step's torque.
+ */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "drillid_kernels.c"
+
+#define DRILLID_MAX_ARGS 16
+
+/* Status codes returned to Python. */
+#define DRILLID_OK 0
+#define DRILLID_BLOWUP 1
+#define DRILLID_NO_CONVERGENCE 2
+#define DRILLID_BAD_ALLOC 3
+#define DRILLID_KERNEL_ERROR 4
+
+/* Output columns. */
+#define OUT_TIME 0
+#define OUT_SPEED 1
+#define OUT_ACCELERATION 2
+#define OUT_TORQUE 3
+#define OUT_ETA 4
+#define OUT_OMEGA 5
+#define OUT_COLUMNS 6
+
+typedef struct {
+    casadi_int *iw;
+    casadi_real *w;
+} workspace;
+
+static int workspace_init(workspace *work) {
+    casadi_int sz_arg, sz_res, sz_iw, sz_w, max_iw = 1, max_w = 1;
+    drillid_predict_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > DRILLID_MAX_ARGS || sz_res > DRILLID_MAX_ARGS) return DRILLID_BAD_ALLOC;
+    if (sz_iw > max_iw) max_iw = sz_iw;
+    if (sz_w > max_w) max_w = sz_w;
+    drillid_residual_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > DRILLID_MAX_ARGS || sz_res > DRILLID_MAX_ARGS) return DRILLID_BAD_ALLOC;
+    if (sz_iw > max_iw) max_iw = sz_iw;
+    if (sz_w > max_w) max_w = sz_w;
+    drillid_update_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > DRILLID_MAX_ARGS || sz_res > DRILLID_MAX_ARGS) return DRILLID_BAD_ALLOC;
+    if (sz_iw > max_iw) max_iw = sz_iw;
+    if (sz_w > max_w) max_w = sz_w;
+    drillid_start_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > DRILLID_MAX_ARGS || sz_res > DRILLID_MAX_ARGS) return DRILLID_BAD_ALLOC;
+    if (sz_iw > max_iw) max_iw = sz_iw;
+    if (sz_w > max_w) max_w = sz_w;
+    work->iw = (casadi_int *)malloc(sizeof(casadi_int) * max_iw);
+    work->w = (casadi_real *)malloc(sizeof(casadi_real) * max_w);
+    if (!work->iw || !work->w) return DRILLID_BAD_ALLOC;
+    return DRILLID_OK;
+}
+
+static void workspace_free(workspace *work) {
+    free(work->iw);
+    free(work->w);
+}
+
+/* Linear interpolation of the input rows at time t (clamped at both ends). Column 0 of z is
+ * the time itself; the n_cols input columns follow. */
+static void interpolate(double t, long n_rows, double t0, double dt_in, int n_cols,
+                        const double *inputs, double *z) {
+    double position = (t - t0) / dt_in;
+    long i;
+    double fraction;
+    int k;
+    z[0] = t;
+    if (n_rows <= 1 || position <= 0.0) {
+        for (k = 0; k < n_cols; ++k) z[1 + k] = inputs[k];
+        return;
+    }
+    if (position >= (double)(n_rows - 1)) {
+        for (k = 0; k < n_cols; ++k) z[1 + k] = inputs[(n_rows - 1) * n_cols + k];
+        return;
+    }
+    i = (long)position;
+    fraction = position - (double)i;
+    for (k = 0; k < n_cols; ++k) {
+        double a = inputs[i * n_cols + k], b = inputs[(i + 1) * n_cols + k];
+        z[1 + k] = a + fraction * (b - a);
+    }
+}
+
+/* Solve R(T) = 0 for the applied bit torque. Returns the number of residual evaluations;
+ * *converged tells whether |R| <= tol was reached. w, a, tob receive the kinematics and torque
+ * on bit at the returned T. */
+static int solve_torque(double *torque, double w_star, double a_star, const double *z,
+                        const double *params, const double *consts, double rtol, int max_iter,
+                        workspace *work, double *residual_out, double *w, double *a,
+                        double *tob, int *converged) {
+    const casadi_real *arg[DRILLID_MAX_ARGS];
+    casadi_real *res[DRILLID_MAX_ARGS];
+    double t = *torque, r = 0.0, slope = 0.0, lo = -INFINITY, hi = INFINITY, next;
+    int evaluations = 0;
+    arg[0] = &t;
+    arg[1] = &w_star;
+    arg[2] = &a_star;
+    arg[3] = z;
+    arg[4] = params;
+    arg[5] = consts;
+    res[0] = &r;
+    res[1] = &slope;
+    res[2] = w;
+    res[3] = a;
+    res[4] = tob;
+    *converged = 0;
+    /* Safeguarded Newton (as rtsafe): bisect whenever the Newton step leaves the bracket or
+     * does not at least halve the step before last, so kinks (w = 0) cannot make it cycle. */
+    double step = INFINITY, step_before = INFINITY;
+    while (evaluations < max_iter) {
+        if (drillid_residual(arg, res, work->iw, work->w, 0)) return -1;
+        ++evaluations;
+        if (isfinite(r) && fabs(r) <= rtol * (1.0 + fabs(t))) {
+            *converged = 1;
+            break;
+        }
+        if (isfinite(r)) {
+            if (r > 0.0) hi = t; else lo = t;
+        }
+        next = (isfinite(r) && isfinite(slope) && slope > 0.0) ? t - r / slope : NAN;
+        step_before = step;
+        if (!(next > lo && next < hi) || fabs(next - t) > 0.5 * fabs(step_before)) {
+            if (isfinite(lo) && isfinite(hi)) {
+                next = 0.5 * (lo + hi);
+            } else if (isfinite(r)) {
+                /* Unbounded side: the slope is at least about one, so a unit-slope step
+                 * cannot overshoot the root by more than the residual itself. */
+                next = t - r;
+            } else {
+                return evaluations;
+            }
+        }
+        step = next - t;
+        if (next == t) { /* bracket exhausted to machine precision */
+            *converged = 1;
+            break;
+        }
+        t = next;
+    }
+    *torque = t;
+    *residual_out = r;
+    return evaluations;
+}
+
+/* Run n_steps steps of size dt from state x (updated in place to the final state), torque at
+ * the start `torque0`, and write the output grid: n_out rows of OUT_COLUMNS, at times
+ * out_t0 + j * out_dt, interpolated linearly between steps.
+ *
+ * stats[0] total residual evaluations, stats[1] largest count in one step, stats[2] largest
+ * |R| of a step that did not converge, stats[3] steps that did not converge, stats[4] index of
+ * the step that blew up (or -1), stats[5] last applied torque. */
+int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, long n_rows,
+                double in_t0, double in_dt, int n_cols, const double *inputs,
+                const double *params, const double *consts, double rtol, int max_iter,
+                double speed_limit, long n_out, double out_t0, double out_dt, double *out,
+                double *stats) {
+    workspace work;
+    const casadi_real *arg[DRILLID_MAX_ARGS];
+    casadi_real *res[DRILLID_MAX_ARGS];
+    double z_prev[DRILLID_MAX_ARGS * 8], z_next[DRILLID_MAX_ARGS * 8];
+    double *xhat, *xnext;
+    double torque = torque0, w_star = 0.0, a_star = 0.0, residual = 0.0;
+    double w = 0.0, a = 0.0, tob = 0.0;
+    double prev_row[OUT_COLUMNS], row[OUT_COLUMNS];
+    long n, j = 0, nx;
+    int status = DRILLID_OK, converged, evaluations, k;
+    casadi_int sz_arg, sz_res, sz_iw, sz_w;
+
+    for (k = 0; k < 6; ++k) stats[k] = 0.0;
+    stats[4] = -1.0;
+    if (n_cols + 1 > DRILLID_MAX_ARGS * 8) return DRILLID_BAD_ALLOC;
+    if (workspace_init(&work)) return DRILLID_BAD_ALLOC;
+    drillid_update_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    nx = (long)drillid_update_sparsity_out(0)[0];
+    xhat = (double *)malloc(sizeof(double) * nx);
+    xnext = (double *)malloc(sizeof(double) * nx);
+    if (!xhat || !xnext) {
+        workspace_free(&work);
+        return DRILLID_BAD_ALLOC;
+    }
+
+    /* Kinematics and torque at the initial state (instantaneous problem: c_w = 0). */
+    interpolate(t0, n_rows, in_t0, in_dt, n_cols, inputs, z_prev);
+    arg[0] = x;
+    arg[1] = z_prev;
+    arg[2] = consts;
+    res[0] = &w_star;
+    res[1] = &a_star;
+    if (drillid_start(arg, res, work.iw, work.w, 0)) { status = DRILLID_KERNEL_ERROR; goto done; }
+    {
+        /* The start problem uses c_w = 0, c_a = c_a0 (constants 0 and 1 replaced). */
+        double *consts0 = (double *)malloc(sizeof(double) * (size_t)drillid_residual_sparsity_in(5)[0]);
+        long nc = (long)drillid_residual_sparsity_in(5)[0];
+        if (!consts0) { status = DRILLID_BAD_ALLOC; goto done; }
+        memcpy(consts0, consts, sizeof(double) * nc);
+        consts0[0] = 0.0;
+        consts0[1] = consts[2];
+        evaluations = solve_torque(&torque, w_star, a_star, z_prev, params, consts0, rtol,
+                                   max_iter, &work, &residual, &w, &a, &tob, &converged);
+        free(consts0);
+        if (evaluations < 0) { status = DRILLID_KERNEL_ERROR; goto done; }
+    }
+    prev_row[OUT_TIME] = t0;
+    prev_row[OUT_SPEED] = w;
+    prev_row[OUT_ACCELERATION] = a;
+    prev_row[OUT_TORQUE] = tob;
+    prev_row[OUT_ETA] = z_prev[1];
+    prev_row[OUT_OMEGA] = z_prev[2];
+    /* Output rows at or before t0. */
+    while (j < n_out && out_t0 + j * out_dt <= t0 + 1e-9 * dt) {
+        memcpy(out + j * OUT_COLUMNS, prev_row, sizeof(prev_row));
+        out[j * OUT_COLUMNS + OUT_TIME] = out_t0 + j * out_dt;
+        ++j;
+    }
+
+    for (n = 1; n <= n_steps; ++n) {
+        double t = t0 + n * dt;
+        interpolate(t, n_rows, in_t0, in_dt, n_cols, inputs, z_next);
+        arg[0] = x;
+        arg[1] = &torque;
+        arg[2] = z_prev;
+        arg[3] = z_next;
+        arg[4] = consts;
+        res[0] = xhat;
+        res[1] = &w_star;
+        res[2] = &a_star;
+        if (drillid_predict(arg, res, work.iw, work.w, 0)) { status = DRILLID_KERNEL_ERROR; break; }
+        evaluations = solve_torque(&torque, w_star, a_star, z_next, params, consts, rtol,
+                                   max_iter, &work, &residual, &w, &a, &tob, &converged);
+        if (evaluations < 0) { status = DRILLID_KERNEL_ERROR; break; }
+        stats[0] += evaluations;
+        if (evaluations > stats[1]) stats[1] = evaluations;
+        if (!converged) {
+            stats[3] += 1.0;
+            if (fabs(residual) > stats[2] || !isfinite(residual)) stats[2] = fabs(residual);
+        }
+        arg[0] = xhat;
+        arg[1] = &torque;
+        arg[2] = z_next;
+        arg[3] = consts;
+        res[0] = xnext;
+        if (drillid_update(arg, res, work.iw, work.w, 0)) { status = DRILLID_KERNEL_ERROR; break; }
+        memcpy(x, xnext, sizeof(double) * nx);
+        if (!isfinite(w) || fabs(w) > speed_limit || !isfinite(torque)) {
+            status = DRILLID_BLOWUP;
+            stats[4] = (double)n;
+            break;
+        }
+        row[OUT_TIME] = t;
+        row[OUT_SPEED] = w;
+        row[OUT_ACCELERATION] = a;
+        row[OUT_TORQUE] = tob;
+        row[OUT_ETA] = z_next[1];
+        row[OUT_OMEGA] = z_next[2];
+        while (j < n_out && out_t0 + j * out_dt <= t + 1e-9 * dt) {
+            double tj = out_t0 + j * out_dt;
+            double fraction = (tj - prev_row[OUT_TIME]) / dt;
+            for (k = 1; k < OUT_COLUMNS; ++k)
+                out[j * OUT_COLUMNS + k] = prev_row[k] + fraction * (row[k] - prev_row[k]);
+            out[j * OUT_COLUMNS + OUT_TIME] = tj;
+            ++j;
+        }
+        memcpy(prev_row, row, sizeof(row));
+        memcpy(z_prev, z_next, sizeof(double) * (size_t)(n_cols + 1));
+    }
+    stats[5] = torque;
+    if (status == DRILLID_OK && stats[3] > 0) status = DRILLID_NO_CONVERGENCE;
+done:
+    free(xhat);
+    free(xnext);
+    workspace_free(&work);
+    return status;
+}
+
+/* Number of output columns, so Python can check it was built from the same driver. */
+int drillid_output_columns(void) { return OUT_COLUMNS; }

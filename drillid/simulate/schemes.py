@@ -1,0 +1,355 @@
+"""Fixed-step schemes for the reduced model, written as symbolic CasADi kernels.
+
+Every scheme advances the modal state ``x = [q, q']`` (plus scheme-specific extras) from
+``t_n`` to ``t_{n+1}`` with the bit torque **implicit** at ``t_{n+1}``. Because the hysteresis
+term makes the torque depend on the bit acceleration, which depends on the torque, each scheme is
+arranged so that, at ``t_{n+1}``,
+
+    bit speed        w = w* + c_w T
+    bit acceleration a = a* + c_a T
+
+are affine in the unknown applied torque T, with ``w*``, ``a*`` known from the previous state and
+``c_w``, ``c_a`` constants of the scheme. The torque then solves the scalar equation
+
+    R(T) = T + tob(w* + c_w T, a* + c_a T, t, channels) (1 + eta) = 0,
+
+whose left side is monotone increasing in T (``tob`` rises with speed through the Coulomb term
+and with acceleration through the hysteresis term), so the root is unique. The integrator solves
+it to tolerance at every step with a safeguarded Newton iteration (see ``driver.c``).
+
+A scheme provides four CasADi functions, all taking the constants vector ``c`` as an input so
+that one compiled library serves every string, damping and time step with the same structure:
+
+``start(x, z, c) -> (w*, a*)``
+    the instantaneous problem at a given state (initial condition), ``c_w = 0`` and
+    ``c_a = c[C_A0]``.
+``predict(x, T_prev, z_prev, z_next, c) -> (xhat, w*, a*)``
+``residual(T, w*, a*, z, p, c) -> (R, dR/dT, w, a, tob)``
+``update(xhat, T, z_next, c) -> x_next``
+
+``z = [t, eta, omega, omega_dot, channels...]`` are the inputs at one instant.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+import scipy.linalg
+
+from drillid.errors import ConfigError
+from drillid.model.law import BitRockLaw
+from drillid.model.string import ReducedModel
+
+#: Positions in the input vector z.
+Z_TIME, Z_ETA, Z_OMEGA, Z_OMEGA_DOT = 0, 1, 2, 3
+BASE_INPUTS = ("time_s", "eta", "top_speed_rad_s", "top_acceleration_rad_s2")
+
+
+@dataclass(frozen=True)
+class Kernels:
+    """The symbolic functions of one scheme for one model structure."""
+
+    start: ca.Function
+    predict: ca.Function
+    residual: ca.Function
+    update: ca.Function
+    n_state: int
+    n_inputs: int
+    n_constants: int
+
+    def functions(self) -> list[ca.Function]:
+        return [self.start, self.predict, self.residual, self.update]
+
+
+class Scheme:
+    """Base class: a named fixed-step scheme.
+
+    Subclasses define :meth:`layout` (how many constants), :meth:`constants` (their values for a
+    model and step) and :meth:`predictor` (the symbolic predictor and update).
+    """
+
+    name: ClassVar[str] = ""
+    description: ClassVar[str] = ""
+    default_dt: ClassVar[float] = 0.0
+
+    # Constants common to every scheme, at the start of c: c_w, c_a, c_a0 (instantaneous),
+    # then omega (m), zeta (m), phi (m), r (m).
+    C_W, C_A, C_A0 = 0, 1, 2
+    COMMON = 3
+
+    def n_state(self, modes: int) -> int:
+        return 2 * modes
+
+    def n_constants(self, modes: int) -> int:
+        return self.COMMON + 4 * modes + self.n_scheme_constants(modes)
+
+    def n_scheme_constants(self, modes: int) -> int:
+        return 0
+
+    def modal_block(self, c: ca.SX, modes: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        base = self.COMMON
+        omega = c[base : base + modes]
+        zeta = c[base + modes : base + 2 * modes]
+        phi = c[base + 2 * modes : base + 3 * modes]
+        r = c[base + 3 * modes : base + 4 * modes]
+        return omega, zeta, phi, r
+
+    def scheme_constants(self, c: ca.SX, modes: int) -> ca.SX:
+        start = self.COMMON + 4 * modes
+        return c[start : start + self.n_scheme_constants(modes)]
+
+    # ------------------------------------------------------------------ numeric constants
+    def constants(self, model: ReducedModel, dt: float) -> np.ndarray:
+        """The constants vector ``c`` for ``model`` and step ``dt``."""
+        self.check_dt(dt)
+        extra, c_w, c_a = self.numeric(model, dt)
+        phi = model.bit_shape
+        return np.concatenate(
+            [
+                [c_w, c_a, float(phi @ phi)],
+                model.omega_rad_s,
+                model.damping,
+                phi,
+                model.drive_coupling,
+                extra,
+            ]
+        )
+
+    def numeric(self, model: ReducedModel, dt: float) -> tuple[np.ndarray, float, float]:
+        raise NotImplementedError
+
+    def check_dt(self, dt: float) -> None:
+        if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
+            raise ConfigError(f"time step dt must be a positive number of seconds, got {dt!r}")
+
+    # ------------------------------------------------------------------ symbolic
+    def predictor(
+        self, x: ca.SX, t_prev: ca.SX, z_prev: ca.SX, z_next: ca.SX, c: ca.SX, modes: int
+    ) -> tuple[ca.SX, ca.SX, ca.SX]:
+        raise NotImplementedError
+
+    def updater(self, xhat: ca.SX, torque: ca.SX, z_next: ca.SX, c: ca.SX, modes: int) -> ca.SX:
+        raise NotImplementedError
+
+    def acceleration_star(self, q, p, z, c, modes):
+        """Bit acceleration at a state with zero bit torque: Omega' + phi . q''(T = 0)."""
+        omega, zeta, phi, r = self.modal_block(c, modes)
+        modal = -(omega**2) * q - 2 * zeta * omega * p + r * z[Z_OMEGA_DOT]
+        return z[Z_OMEGA_DOT] + ca.dot(phi, modal)
+
+    def kernels(self, law: BitRockLaw, modes: int) -> Kernels:
+        """Build the four CasADi functions for ``law`` and ``modes`` elastic modes."""
+        nx = self.n_state(modes)
+        nz = len(BASE_INPUTS) + len(law.channels)
+        nc = self.n_constants(modes)
+        n_params = len(law.parameters)
+        x = ca.SX.sym("x", nx)
+        t_prev = ca.SX.sym("T_prev")
+        z_prev = ca.SX.sym("z_prev", nz)
+        z_next = ca.SX.sym("z_next", nz)
+        c = ca.SX.sym("c", nc)
+        p = ca.SX.sym("p", n_params)
+
+        q, qdot = x[:modes], x[modes : 2 * modes]
+        _, _, phi, _ = self.modal_block(c, modes)
+        w0 = z_next[Z_OMEGA] + ca.dot(phi, qdot)
+        a0 = self.acceleration_star(q, qdot, z_next, c, modes)
+        start = ca.Function("drillid_start", [x, z_next, c], [w0, a0],
+                            ["x", "z", "c"], ["w_star", "a_star"])
+
+        xhat, w_star, a_star = self.predictor(x, t_prev, z_prev, z_next, c, modes)
+        predict = ca.Function(
+            "drillid_predict", [x, t_prev, z_prev, z_next, c], [xhat, w_star, a_star],
+            ["x", "T_prev", "z_prev", "z_next", "c"], ["xhat", "w_star", "a_star"],
+        )
+
+        torque = ca.SX.sym("T")
+        ws, as_ = ca.SX.sym("w_star"), ca.SX.sym("a_star")
+        w = ws + c[self.C_W] * torque
+        a = as_ + c[self.C_A] * torque
+        channels = z_next[len(BASE_INPUTS) :]
+        tob = law.expression(w, a, z_next[Z_TIME], channels, p)
+        residual_value = torque + tob * (1.0 + z_next[Z_ETA])
+        residual = ca.Function(
+            "drillid_residual",
+            [torque, ws, as_, z_next, p, c],
+            [residual_value, ca.jacobian(residual_value, torque), w, a, tob * (1 + z_next[Z_ETA])],
+            ["T", "w_star", "a_star", "z", "p", "c"], ["R", "dR", "w", "a", "tob"],
+        )
+
+        xnext = self.updater(x, torque, z_next, c, modes)
+        update = ca.Function("drillid_update", [x, torque, z_next, c], [xnext],
+                             ["xhat", "T", "z_next", "c"], ["x_next"])
+        return Kernels(start, predict, residual, update, nx, nz, nc)
+
+
+class ExponentialScheme(Scheme):
+    """Exact propagation of every modal oscillator over the step, bit torque implicit.
+
+    Each mode ``q'' + 2 zeta omega q' + omega^2 q = F(t)`` is advanced exactly (matrix
+    exponential) for a forcing ``F`` that varies linearly over the step between its values at
+    ``t_n`` and ``t_{n+1}`` (first-order hold), ``F = phi T + r Omega'``. The torque at
+    ``t_{n+1}`` is the unknown of the implicit equation. The linear part carries no
+    discretisation error at all, so the step is limited only by how fast the bit torque changes,
+    which allows steps some ten times larger than the explicit schemes at equal accuracy.
+    """
+
+    name = "exponential"
+    description = (
+        "exact modal propagation (matrix exponential, first-order hold of the bit torque), "
+        "torque implicit at the end of the step"
+    )
+    default_dt = 0.005
+
+    def n_scheme_constants(self, modes: int) -> int:
+        # Per mode: E (4), Gamma_a (2), Gamma_b (2).
+        return 8 * modes
+
+    @staticmethod
+    def mode_matrices(omega: float, zeta: float, dt: float) -> tuple[np.ndarray, ...]:
+        """E = exp(A dt) and the first-order-hold input vectors (Gamma_a, Gamma_b)."""
+        a_matrix = np.array([[0.0, 1.0], [-(omega**2), -2 * zeta * omega]])
+        augmented = np.zeros((4, 4))
+        augmented[:2, :2] = a_matrix * dt
+        augmented[:2, 2] = np.array([0.0, 1.0]) * dt
+        augmented[2, 3] = 1.0
+        exponential = scipy.linalg.expm(augmented)
+        propagator = exponential[:2, :2]
+        gamma_0 = exponential[:2, 2]  # integral of e^{A(h-s)} B ds
+        gamma_1 = exponential[:2, 3]  # integral of e^{A(h-s)} B s/h ds
+        return propagator, gamma_0 - gamma_1, gamma_1
+
+    def numeric(self, model: ReducedModel, dt: float) -> tuple[np.ndarray, float, float]:
+        m = model.modes
+        propagators = np.zeros((m, 4))
+        gamma_a = np.zeros((m, 2))
+        gamma_b = np.zeros((m, 2))
+        for i, (omega, zeta) in enumerate(zip(model.omega_rad_s, model.damping, strict=True)):
+            e, ga, gb = self.mode_matrices(omega, zeta, dt)
+            propagators[i] = e.ravel()
+            gamma_a[i], gamma_b[i] = ga, gb
+        phi, omega, zeta = model.bit_shape, model.omega_rad_s, model.damping
+        c_w = float(np.sum(phi**2 * gamma_b[:, 1]))
+        response = 1 - omega**2 * gamma_b[:, 0] - 2 * zeta * omega * gamma_b[:, 1]
+        c_a = float(np.sum(phi**2 * response))
+        extra = np.concatenate([propagators.T.ravel(), gamma_a.T.ravel(), gamma_b.T.ravel()])
+        return extra, c_w, c_a
+
+    def _blocks(self, c, modes):
+        s = self.scheme_constants(c, modes)
+        e = [s[k * modes : (k + 1) * modes] for k in range(4)]
+        ga = [s[(4 + k) * modes : (5 + k) * modes] for k in range(2)]
+        gb = [s[(6 + k) * modes : (7 + k) * modes] for k in range(2)]
+        return e, ga, gb
+
+    def predictor(self, x, t_prev, z_prev, z_next, c, modes):
+        _, _, phi, r = self.modal_block(c, modes)
+        e, ga, gb = self._blocks(c, modes)
+        q, p = x[:modes], x[modes:]
+        force_prev = phi * t_prev + r * z_prev[Z_OMEGA_DOT]
+        force_next_known = r * z_next[Z_OMEGA_DOT]
+        q_hat = e[0] * q + e[1] * p + ga[0] * force_prev + gb[0] * force_next_known
+        p_hat = e[2] * q + e[3] * p + ga[1] * force_prev + gb[1] * force_next_known
+        w_star = z_next[Z_OMEGA] + ca.dot(phi, p_hat)
+        a_star = self.acceleration_star(q_hat, p_hat, z_next, c, modes)
+        return ca.vertcat(q_hat, p_hat), w_star, a_star
+
+    def updater(self, xhat, torque, z_next, c, modes):
+        _, _, phi, _ = self.modal_block(c, modes)
+        _, _, gb = self._blocks(c, modes)
+        return xhat + ca.vertcat(gb[0] * phi, gb[1] * phi) * torque
+
+
+class PaperScheme(Scheme):
+    """The paper's modified (semi-implicit) Euler scheme at dt = 0.512 ms, torque implicit.
+
+    Velocities first, with the modal acceleration at the new torque, then positions with the new
+    velocities (Euler-Cromer):
+
+        q''_{n+1} = -omega^2 q_n - 2 zeta omega q'_n + phi T_{n+1} + r Omega'_{n+1}
+        q'_{n+1}  = q'_n + dt q''_{n+1}
+        q_{n+1}   = q_n + dt q'_{n+1}
+
+    The bit speed and acceleration at ``t_{n+1}`` both depend on ``T_{n+1}``, which is solved
+    consistently (the paper's Algorithm 1 leaves this loop open). Treating the stiff Coulomb
+    term implicitly keeps the stuck bit from chattering.
+    """
+
+    name = "paper"
+    description = "modified (semi-implicit) Euler of the paper, dt = 0.512 ms, torque implicit"
+    default_dt = 0.512e-3
+
+    def n_scheme_constants(self, modes: int) -> int:
+        return 1  # dt
+
+    def numeric(self, model: ReducedModel, dt: float) -> tuple[np.ndarray, float, float]:
+        phi2 = float(model.bit_shape @ model.bit_shape)
+        return np.array([dt]), dt * phi2, phi2
+
+    def _acceleration_known(self, q, p, z, c, modes):
+        omega, zeta, _, r = self.modal_block(c, modes)
+        return -(omega**2) * q - 2 * zeta * omega * p + r * z[Z_OMEGA_DOT]
+
+    def predictor(self, x, t_prev, z_prev, z_next, c, modes):
+        _, _, phi, _ = self.modal_block(c, modes)
+        dt = self.scheme_constants(c, modes)[0]
+        q, p = x[:modes], x[modes : 2 * modes]
+        modal_acc = self._acceleration_known(q, p, z_next, c, modes)
+        p_hat = p + dt * modal_acc
+        q_hat = q + dt * p_hat
+        w_star = z_next[Z_OMEGA] + ca.dot(phi, p_hat)
+        a_star = z_next[Z_OMEGA_DOT] + ca.dot(phi, modal_acc)
+        return ca.vertcat(q_hat, p_hat, x[2 * modes :]), w_star, a_star
+
+    def updater(self, xhat, torque, z_next, c, modes):
+        _, _, phi, _ = self.modal_block(c, modes)
+        dt = self.scheme_constants(c, modes)[0]
+        increment = ca.vertcat(dt * dt * phi, dt * phi) * torque
+        return xhat[: 2 * modes] + increment
+
+
+class LaggedPaperScheme(PaperScheme):
+    """The paper's scheme with the bit acceleration taken from the previous step.
+
+    Kept to show the artefact this produces: the torque then jumps between the ``1 + beta1`` and
+    ``1 - beta1`` branches from one step to the next. Do not use it for results.
+    """
+
+    name = "paper-lagged"
+    description = "paper's scheme with the previous step's acceleration (artefact demonstration)"
+
+    def n_state(self, modes: int) -> int:
+        return 2 * modes + 1  # the previous step's bit acceleration
+
+    def numeric(self, model: ReducedModel, dt: float) -> tuple[np.ndarray, float, float]:
+        extra, c_w, _ = super().numeric(model, dt)
+        return extra, c_w, 0.0
+
+    def predictor(self, x, t_prev, z_prev, z_next, c, modes):
+        xhat, w_star, a_star_true = super().predictor(x, t_prev, z_prev, z_next, c, modes)
+        # Carry the torque-free part of this step's true acceleration in the extra slot; the
+        # law sees the previous step's acceleration instead (c_a = 0).
+        return ca.vertcat(xhat[: 2 * modes], a_star_true), w_star, x[2 * modes]
+
+    def updater(self, xhat, torque, z_next, c, modes):
+        moved = super().updater(xhat, torque, z_next, c, modes)
+        return ca.vertcat(moved, xhat[2 * modes] + c[self.C_A0] * torque)
+
+
+SCHEMES: dict[str, type[Scheme]] = {
+    scheme.name: scheme for scheme in (ExponentialScheme, PaperScheme, LaggedPaperScheme)
+}
+DEFAULT_SCHEME = "exponential"
+
+
+def get_scheme(name: str) -> Scheme:
+    try:
+        return SCHEMES[name]()
+    except KeyError:
+        raise ConfigError(
+            f"unknown scheme {name!r}; choose one of {', '.join(sorted(SCHEMES))}"
+        ) from None

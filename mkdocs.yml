@@ -1,0 +1,18 @@
+site_name: drillid
+site_description: Torsional stick-slip of drill strings - calibration, diagnosis, stochastic stability, robust design
+repo_url: ""
+docs_dir: docs
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Theory: theory.md
+  - CLI reference: cli.md
+  - Validation: validation.md
+  - Performance: performance.md
+  - Benchmarks: benchmarks.md
+markdown_extensions:
+  - tables
+  - toc:
+      permalink: true
+  - admonition
+  - mkdocs-click

@@ -1,0 +1,105 @@
+"""The core commands end to end: simulate, demo, validate, bench."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from drillid.cli.main import cli
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture()
+def runner() -> CliRunner:
+    return CliRunner()
+
+
+def test_simulate_writes_summary_series_and_figures(runner, tmp_path):
+    result = runner.invoke(cli, [
+        "simulate", "--omega", "12.6", "--duration", "200",
+        "--out", str(tmp_path / "run.parquet"), "--json", str(tmp_path / "summary.json"),
+        "--figures", str(tmp_path / "figures"),
+    ])
+    assert result.exit_code == 0, result.output
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("natural_frequencies_hz", "gamma_ss", "period_s", "stick_durations_s",
+                "slip_durations_s", "scheme", "dt_s", "wall_s"):
+        assert key in summary
+    assert len(summary["natural_frequencies_hz"]) == 10
+    assert summary["scheme"] == "exponential"
+    assert summary["gamma_ss"] == pytest.approx(1.007, abs=0.005)  # design notes: 1.007
+    frame = pd.read_parquet(tmp_path / "run.parquet")
+    assert {"time_s", "bit_speed_rad_s", "torque_on_bit_Nm"} <= set(frame.columns)
+    assert len(frame) == 200 * 50 + 1
+    assert (tmp_path / "figures" / "torque_speed.png").stat().st_size > 10_000
+
+
+def test_simulate_stochastic_run_differs_from_deterministic(runner, tmp_path):
+    outputs = []
+    for extra in ([], ["--seed", "1"]):
+        path = tmp_path / f"s{len(extra)}.json"
+        result = runner.invoke(cli, ["simulate", "--omega", "12.6", "--duration", "200",
+                                     "--json", str(path), *extra])
+        assert result.exit_code == 0, result.output
+        outputs.append(json.loads(path.read_text())["gamma_ss"])
+    assert outputs[0] != outputs[1]
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["--omega", "12.6", "--scheme", "rk4"], "rk4"),
+        (["--omega", "-3"], "omega must be a positive"),
+        (["--omega", "12.6", "--duration", "100", "--scheme", "paper", "--dt", "0.2"],
+         "blew up"),
+        (["--omega", "12.6", "--config", "missing.toml"], "not found"),
+    ],
+)
+def test_simulate_bad_input(runner, arguments, message):
+    result = runner.invoke(cli, ["simulate", *arguments])
+    assert result.exit_code == 2
+    assert message in result.output
+    assert "Traceback" not in result.output
+
+
+def test_simulate_rejects_a_file_that_is_not_a_parameter_file(runner, tmp_path):
+    bad = tmp_path / "params.toml"
+    bad.write_text("[law]\neffects = []\n")
+    result = runner.invoke(cli, ["simulate", "--omega", "12", "--params", str(bad)])
+    assert result.exit_code == 2 and "not a drillid parameter file" in result.output
+
+
+def test_demo_runs_and_saves_figures(runner, tmp_path):
+    result = runner.invoke(cli, ["demo", "--out-dir", str(tmp_path), "--duration", "200"])
+    assert result.exit_code == 0, result.output
+    assert "gamma" in result.output
+    assert (tmp_path / "response" / "bit_speed.png").exists()
+    assert json.loads((tmp_path / "response_summary.json").read_text())["scheme"]
+
+
+def test_validate_quick_writes_the_report(runner, tmp_path):
+    out = tmp_path / "validation.md"
+    result = runner.invoke(cli, ["validate", "--quick", "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    text = out.read_text()
+    for heading in ("## Natural frequencies", "## Deterministic response", "## Convergence",
+                    "## Severity against top speed"):
+        assert heading in text
+    assert (tmp_path / "figures" / "validation_gamma.png").exists()
+
+
+def test_bench_quick_prints_table_and_json(runner, tmp_path):
+    out = tmp_path / "bench.json"
+    result = runner.invoke(cli, ["bench", "--cases", "B1", "--quick", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    payload = json.loads(out.read_text())
+    case = payload["cases"]["B1"]
+    assert case["schemes"]["exponential"]["wall_s"] > 0
+    assert "compile, cold" in result.output
+    result = runner.invoke(cli, ["bench", "--cases", "B9"])
+    assert result.exit_code == 2 and "unknown case" in result.output
