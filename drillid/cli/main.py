@@ -19,6 +19,7 @@ COMMANDS: dict[str, str] = {
     "bench": "drillid.cli.bench:bench",
     "demo": "drillid.cli.demo:demo",
     "simulate": "drillid.cli.simulate:simulate",
+    "synth": "drillid.cli.synth:synth",
     "validate": "drillid.cli.validate:validate",
 }
 

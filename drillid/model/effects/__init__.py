@@ -3,7 +3,15 @@
 Import :func:`get_effect` to instantiate one by name; :data:`EFFECTS` is the registry.
 """
 
-from drillid.model.effects import hysteresis  # noqa: F401  (registers itself)
+from drillid.model.effects import (  # noqa: F401  (each module registers its effect)
+    hysteresis,
+    rock_drift,
+    sensor_lag,
+    stiction,
+    top_drive,
+    viscous,
+    wob_coupling,
+)
 from drillid.model.effects.base import (
     EFFECTS,
     Effect,

@@ -84,6 +84,9 @@ class Effect:
         drive (it then only matters to simulations).
     confounded_with
         Free text naming what the effect cannot be told apart from, reported by the diagnosis.
+    fixed
+        Local names of *data-derived constants* (a reference time, a median weight on bit):
+        :meth:`guess` sets them from the data and fits must hold them, never fit them.
     """
 
     name: ClassVar[str] = ""
@@ -93,6 +96,7 @@ class Effect:
     requires: ClassVar[tuple[str, ...]] = ()
     level: ClassVar[Literal["law", "dynamic"]] = "law"
     confounded_with: ClassVar[str] = ""
+    fixed: ClassVar[tuple[str, ...]] = ()
 
     # ------------------------------------------------------------------ names
     @classmethod
@@ -111,8 +115,14 @@ class Effect:
         return {p.name: values[prefix + p.name] for p in cls.parameters}
 
     def guess(self, data: Any | None = None) -> dict[str, float]:
-        """Starting values for a fit, local names; data-aware effects may override."""
+        """Starting values for a fit, local names; data-aware effects may override (they must
+        set every name in :attr:`fixed` from ``data``)."""
         return self.parameters.defaults()
+
+    @classmethod
+    def fixed_prefixed(cls) -> list[str]:
+        """Prefixed names of the data-derived constants."""
+        return [cls.parameter_prefix() + name for name in cls.fixed]
 
     # ------------------------------------------------------------------ hooks
     def kinematics(self, inputs: LawInputs, p: Mapping[str, Any]) -> tuple[Any, Any]:
@@ -148,6 +158,9 @@ def register_effect(cls: type[Effect]) -> type[Effect]:
     if not cls.summary:
         raise ConfigError(f"effect {name!r} needs a one-line `summary` of its physical meaning")
     cls.prefixed_parameters()  # validates unique names
+    unknown = [n for n in cls.fixed if n not in cls.parameters]
+    if unknown:
+        raise ConfigError(f"effect {name!r}: fixed names {unknown} are not among its parameters")
     EFFECTS[name] = cls
     return cls
 

@@ -1,0 +1,576 @@
+"""Synthetic field-like measurement records with one hidden effect.
+
+The generator simulates the paper's field string at the field operating point with the paper's
+law plus (optionally) one *hidden* effect, and turns the simulation into what a downhole sub
+would record: a 50 Hz record of bit speed, torque on bit, top-drive speed, weight on bit and
+depth, with sensor noise and the window-average smoothing the paper applied to its field data
+(section 3: "a window average smoothing was used to filter measurements noise"). An analysis
+given the record is not told which effect, if any, is hidden; the data card written next to
+it says it for humans, in its ``[data.how_made]`` table.
+
+Pipeline (:func:`generate`)
+---------------------------
+1. Input signals on a 50 Hz grid (``input_dt`` 0.02 s), each from its own child of the seed:
+   ``eta`` from :class:`~drillid.model.gaussian.GaussianProcess` with
+   ``PaperPSD(scale=eta_scale)``; a slowly varying weight on bit (mean 100 kN, a sum of
+   random-phase sinusoids with periods of 1-5 minutes, 8 % standard deviation); depth from a rate
+   of penetration proportional to WOB (15 m/h at the mean WOB) starting at the string length;
+   the top-drive speed, constant ``omega`` unless the hidden effect is ``top_drive`` (then
+   ``omega`` with a 5 % slow set-point wander and a 0.25 Hz controller ripple).
+2. A simulation (:class:`~drillid.simulate.runner.Simulator`, default scheme) of ``warmup_s +
+   duration`` seconds from rest; the first ``warmup_s`` are dropped (the start-up transient) and
+   the record's time restarts at 0.
+3. Measurement: for ``sensor_lag`` the torque channel is delayed by ``tau`` (interpolated);
+   independent Gaussian white noise is added to every channel (:data:`DEFAULT_NOISE`); then every
+   channel but time is smoothed by a centred moving average over ``smoothing_s`` (an odd number
+   of samples, so the smoothing adds no lag between channels).
+
+Field-likeness
+--------------
+With the paper's printed parameters the bit never actually sticks (minimum speed about
+0.9 rad/s at Omega = 12.6 rad/s), while the field record shows full stick phases. The hidden
+``stiction`` effect at its default truth (:data:`HIDDEN_TRUTH`: a 6 kN m Stribeck peak of width
+1 rad/s) is what makes the synthetic record stick: about 0.9 s of stick in cycles of about 9 s
+at 12.6 rad/s. Records with another hidden effect, or none, inherit the printed law's behaviour
+(deep oscillations without full stick).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import tomli_w
+
+from drillid import __version__
+from drillid.data.columns import COLUMNS
+from drillid.errors import ConfigError
+from drillid.model.effects import get_effect
+from drillid.model.gaussian import GaussianProcess, realization_seed
+from drillid.model.law import BitRockLaw
+from drillid.model.psd import PaperPSD
+from drillid.model.string import StringDescription
+from drillid.simulate.runner import SimulationResult, Simulator
+
+logger = logging.getLogger(__name__)
+
+REPOSITORY_ROOT = Path(__file__).resolve().parents[1]
+FIELD_STRING = REPOSITORY_ROOT / "calibration" / "field_string.toml"
+
+#: The paper's field operating point: top-drive speed of its field record (section 5).
+FIELD_OMEGA_RAD_S = 12.6
+
+#: True parameter values of each effect when it is the hidden one (local names). Chosen so the
+#: effect visibly changes the record while staying within what drilling reports; "data"
+#: constants (reference time, depth, WOB) are filled in from the generated channels.
+HIDDEN_TRUTH: dict[str, dict[str, float]] = {
+    # A 6 kN m Stribeck peak over the 3.5 kN m Coulomb level, gone by 2 rad/s: puts the record
+    # into full stick-slip (about 0.9 s stick per 9-s cycle), as the field data shows.
+    "stiction": {"gain": 6000.0, "speed": 1.0},
+    # 100 N m per rad/s: 1.3 kN m at the mean speed, about 12 % of the mean torque.
+    "viscous": {"coefficient": 100.0},
+    # Rock 10 % softer at the start and 10 % harder at the end of the record than mid-record.
+    "rock_drift": {"k": 0.10},
+    "rock_drift_depth": {"k": 0.10},
+    # Torque proportional to WOB (the frictional regime of Detournay & Defourny 1992).
+    "wob_coupling": {"exponent": 1.0},
+    # Torque channel 60 ms (3 samples at 50 Hz) behind the speed channel.
+    "sensor_lag": {"tau": 0.06},
+    # No parameters: the top speed varies (see :func:`top_speed_signal`).
+    "top_drive": {},
+}
+
+#: Standard deviation of the white sensor noise added to each channel at the record's rate,
+#: before smoothing (drillid choice: a gyro at 0.05 rad/s, a strain-gauge torque at 100 N m).
+DEFAULT_NOISE: dict[str, float] = {
+    "bit_speed_rad_s": 0.05,
+    "torque_on_bit_Nm": 100.0,
+    "top_speed_rad_s": 0.02,
+    "wob_N": 1000.0,
+    "depth_m": 0.0,
+}
+
+#: Window of the moving-average smoothing [s] (drillid choice: the paper does not give its window).
+DEFAULT_SMOOTHING_S = 0.1
+DEFAULT_WARMUP_S = 100.0
+
+WOB_MEAN_N = 1.0e5
+WOB_RELATIVE_STD = 0.08
+WOB_PERIODS_S = (60.0, 300.0)
+ROP_M_PER_H = 15.0
+TOP_SPEED_WANDER = 0.05
+TOP_SPEED_RIPPLE = 0.02
+TOP_SPEED_RIPPLE_HZ = 0.25
+
+# Seed children: one independent stream per random ingredient, so changing e.g. the noise level
+# leaves eta and the channels unchanged.
+_STREAM_ETA, _STREAM_NOISE, _STREAM_WOB, _STREAM_TOP = range(4)
+
+RECORD_COLUMNS = (
+    "time_s", "bit_speed_rad_s", "torque_on_bit_Nm", "top_speed_rad_s", "wob_N", "depth_m",
+)
+
+
+@dataclass
+class SyntheticRecord:
+    """A generated record and everything needed to check it.
+
+    Attributes
+    ----------
+    frame
+        The measurement record (:data:`RECORD_COLUMNS`, canonical names, SI units): what an
+        analysis gets.
+    truth
+        The noise-free simulation over the record window (time restarted at 0), torque including
+        ``1 + eta`` and *before* any sensor lag.
+    law
+        The true law (paper law plus the hidden effect, when it is a law-level effect).
+    values
+        Its parameter values (prefixed names), in the record's time.
+    channels
+        Noise-free channel signals on the record's time grid (``wob_N``, ``depth_m``,
+        ``top_speed_rad_s``).
+    eta
+        The fluctuation on the record's time grid.
+    how_made
+        Plain-value description of the generation (written to the data card).
+    """
+
+    frame: pd.DataFrame
+    truth: SimulationResult
+    law: BitRockLaw
+    values: dict[str, float]
+    channels: dict[str, np.ndarray]
+    eta: np.ndarray
+    how_made: dict[str, Any] = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------------------- signals
+def slow_signal(
+    time: np.ndarray, rng: np.random.Generator, periods_s: tuple[float, float], count: int = 4
+) -> np.ndarray:
+    """Sum of ``count`` sinusoids, periods log-uniform in ``periods_s``, random phases, unit std.
+
+    The standard deviation is normalised on ``time`` itself, so the requested variation is the
+    variation actually present in the record.
+    """
+    periods = np.exp(rng.uniform(np.log(periods_s[0]), np.log(periods_s[1]), count))
+    phases = rng.uniform(0.0, 2.0 * np.pi, count)
+    signal = np.sum(np.sin(2.0 * np.pi * time[:, None] / periods + phases), axis=1)
+    signal -= signal.mean()
+    return signal / signal.std()
+
+
+def wob_signal(time: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Weight on bit [N]: the mean WOB with an 8 % slow variation."""
+    return WOB_MEAN_N * (1.0 + WOB_RELATIVE_STD * slow_signal(time, rng, WOB_PERIODS_S))
+
+
+def depth_signal(time: np.ndarray, wob: np.ndarray, start_m: float) -> np.ndarray:
+    """Bit depth [m]: rate of penetration proportional to WOB, 15 m/h at the mean WOB."""
+    rate = ROP_M_PER_H / 3600.0 * wob / WOB_MEAN_N
+    steps = 0.5 * (rate[1:] + rate[:-1]) * np.diff(time)
+    return start_m + np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def top_speed_signal(time: np.ndarray, omega: float, rng: np.random.Generator) -> np.ndarray:
+    """Measured top speed [rad/s] for the hidden ``top_drive`` effect.
+
+    ``omega`` with a 5 % set-point wander (periods 40-200 s) and a 2 % ripple at 0.25 Hz, near
+    the string's second mode, as a speed controller fed back by the string's torque produces.
+    """
+    wander = TOP_SPEED_WANDER * slow_signal(time, rng, (40.0, 200.0))
+    ripple = TOP_SPEED_RIPPLE * np.sin(2.0 * np.pi * TOP_SPEED_RIPPLE_HZ * time
+                                       + rng.uniform(0.0, 2.0 * np.pi))
+    return omega * (1.0 + wander + ripple)
+
+
+def moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average over ``window`` (odd) samples, shrinking at the ends."""
+    if window <= 1:
+        return values.copy()
+    return (
+        pd.Series(values).rolling(window, center=True, min_periods=1).mean().to_numpy()
+    )
+
+
+def smoothing_window(smoothing_s: float, sample_rate_hz: float) -> int:
+    """Number of samples of the moving average: ``round(smoothing_s * rate)`` made odd."""
+    window = int(round(smoothing_s * sample_rate_hz))
+    if window <= 1:
+        return 1
+    return window if window % 2 == 1 else window + 1
+
+
+# ---------------------------------------------------------------------------------- checks
+def _check_number(name: str, value: Any, *, allow_zero: bool = False) -> float:
+    """``value`` as a finite float that is positive (or zero when ``allow_zero``)."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.number):
+        raise ConfigError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(f"{name} must be finite, got {value}")
+    if value < 0 or (value == 0 and not allow_zero):
+        bound = ">= 0" if allow_zero else "> 0"
+        raise ConfigError(f"{name} must be {bound}, got {value}")
+    return value
+
+
+def _noise_levels(sensor_noise: Mapping[str, float] | None) -> dict[str, float]:
+    levels = dict(DEFAULT_NOISE)
+    if sensor_noise is None:
+        return levels
+    unknown = sorted(set(sensor_noise) - set(levels))
+    if unknown:
+        raise ConfigError(
+            f"sensor_noise: unknown channel(s) {', '.join(unknown)}; noise can be set for "
+            f"{', '.join(levels)}"
+        )
+    for name, value in sensor_noise.items():
+        levels[name] = _check_number(f"sensor_noise[{name!r}]", value, allow_zero=True)
+    return levels
+
+
+def hidden_effects() -> list[str]:
+    """Effects the generator knows true values for (any other needs ``hidden_values``)."""
+    return sorted(HIDDEN_TRUTH)
+
+
+# ---------------------------------------------------------------------------------- generator
+def generate(
+    hidden: str | None = None,
+    eta_scale: float = 1.0,
+    duration: float = 600.0,
+    omega: float = FIELD_OMEGA_RAD_S,
+    seed: int = 0,
+    sample_rate_hz: float = 50.0,
+    smoothing_s: float = DEFAULT_SMOOTHING_S,
+    sensor_noise: Mapping[str, float] | None = None,
+    law_values: Mapping[str, float] | None = None,
+    hidden_values: Mapping[str, float] | None = None,
+    warmup_s: float = DEFAULT_WARMUP_S,
+    string: StringDescription | None = None,
+    simulator: Simulator | None = None,
+) -> SyntheticRecord:
+    """Generate a synthetic record of the field string with at most one hidden effect.
+
+    Parameters
+    ----------
+    hidden
+        Name of the hidden effect (see :func:`hidden_effects`; any registered effect works with
+        ``hidden_values``), or None for the paper's law alone.
+    eta_scale
+        Multiplies the standard deviation of eta (1: the paper's PSD, std 1.4 %; 5: std 7 %).
+    duration
+        Length of the record [s] (after the warm-up).
+    omega
+        Top-drive speed [rad/s] (mean of the top speed when ``hidden == "top_drive"``).
+    seed
+        Non-negative int; the record is a deterministic function of all arguments.
+    sample_rate_hz
+        Rate of the record (the simulator's output rate, also the rate of eta and the channels).
+    smoothing_s
+        Moving-average window [s]; 0 disables smoothing.
+    sensor_noise
+        Noise standard deviation per channel in SI units, overriding :data:`DEFAULT_NOISE`
+        (``{}`` keeps the defaults; set entries to 0 for a noise-free channel).
+    law_values
+        Overrides of the paper's law parameters (``b0``..``beta2``).
+    hidden_values
+        Overrides of the hidden effect's true values (local names, as in :data:`HIDDEN_TRUTH`).
+    warmup_s
+        Simulated time dropped at the start (start-up transient from rest).
+    string
+        The drill string; default the paper's field string.
+    simulator
+        A ready :class:`Simulator` for the right law (reuse it across calls to save the kernel
+        load); built when None.
+
+    Returns
+    -------
+    SyntheticRecord
+
+    Raises
+    ------
+    ConfigError
+        For an unknown hidden effect, missing true values or an invalid number.
+    """
+    eta_scale = _check_number("eta_scale", eta_scale, allow_zero=True)
+    duration = _check_number("duration", duration)
+    omega = _check_number("omega", omega)
+    sample_rate_hz = _check_number("sample_rate_hz", sample_rate_hz)
+    smoothing_s = _check_number("smoothing_s", smoothing_s, allow_zero=True)
+    warmup_s = _check_number("warmup_s", warmup_s, allow_zero=True)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"seed must be a non-negative int, got {seed!r}")
+    noise = _noise_levels(sensor_noise)
+    dt = 1.0 / sample_rate_hz
+    string = string if string is not None else StringDescription.from_toml(FIELD_STRING)
+
+    effect = None
+    truth_local: dict[str, float] = {}
+    if hidden is not None:
+        effect = get_effect(hidden)  # clear error for an unknown name
+        if hidden in ("hysteresis",):
+            raise ConfigError(
+                "hysteresis is part of the paper's law already; hide another effect "
+                f"({', '.join(hidden_effects())})"
+            )
+        truth_local = dict(HIDDEN_TRUTH.get(hidden, {}))
+        truth_local.update(hidden_values or {})
+        free = [p.name for p in effect.parameters if p.name not in getattr(effect, "fixed", ())]
+        missing = [name for name in free if name not in truth_local]
+        if missing:
+            raise ConfigError(
+                f"no true value for parameter(s) {', '.join(missing)} of the hidden effect "
+                f"{hidden!r}; pass hidden_values={{...}}"
+            )
+
+    # ---- inputs on the simulation grid (t = 0 is the start of the warm-up)
+    total = warmup_s + duration
+    n_total = int(math.ceil(total / dt - 1e-9)) + 1
+    sim_time = np.arange(n_total) * dt
+    start = int(round(warmup_s / dt))
+    streams = {k: np.random.default_rng(realization_seed(seed, k)) for k in range(4)}
+    if eta_scale > 0:
+        process = GaussianProcess(PaperPSD(scale=eta_scale), dt=dt, duration=total)
+        eta = process.sample(realization_seed(seed, _STREAM_ETA))[:n_total]
+    else:
+        eta = np.zeros(n_total)
+    wob = wob_signal(sim_time, streams[_STREAM_WOB])
+    depth = depth_signal(sim_time, wob, float(string.length_m))
+    if hidden == "top_drive":
+        top_speed = top_speed_signal(sim_time, omega, streams[_STREAM_TOP])
+    else:
+        top_speed = np.full(n_total, omega)
+    signals = {"wob_N": wob, "depth_m": depth, "top_speed_rad_s": top_speed}
+
+    # ---- true values. The record's model is the paper law plus the hidden effect; the
+    # simulated law leaves out sensor_lag (a measurement artefact, applied to the torque
+    # channel below) and dynamic effects (applied through the simulator's inputs).
+    model_law = BitRockLaw.named("paper", effects=[hidden] if hidden is not None else [])
+    simulated = [] if effect is None or effect.level == "dynamic" or hidden == "sensor_lag" \
+        else [hidden]
+    simulated_law = BitRockLaw.named("paper", effects=simulated)
+    record_values = BitRockLaw.named("paper").parameters.resolve(law_values)
+    if effect is not None and len(effect.parameters):
+        # Data-derived constants from the clean channels over the record window, as an
+        # analysis would compute them from the record.
+        window_signals = {"time_s": sim_time[start:] - warmup_s,
+                          **{name: signal[start:] for name, signal in signals.items()}}
+        constants = effect.guess(window_signals)
+        prefix = effect.parameter_prefix()
+        for parameter in effect.parameters:
+            record_values[prefix + parameter.name] = truth_local.get(
+                parameter.name, constants[parameter.name])
+    record_values = model_law.parameters.resolve(record_values)
+    sim_values = {name: record_values[name] for name in simulated_law.parameters.names}
+    if hidden == "rock_drift":
+        # The simulated law sees simulation time, which runs warmup_s ahead of record time.
+        sim_values["rock_drift_t_ref"] += warmup_s
+
+    # ---- simulate
+    if simulator is None:
+        simulator = Simulator(string, simulated_law, output_dt=dt)
+    elif simulator.law.structure_key() != simulated_law.structure_key():
+        raise ConfigError(
+            f"the simulator's law ({simulator.law.label}) is not the law to simulate "
+            f"({simulated_law.label}); pass simulator=None or one built for that law"
+        )
+    logger.info("simulating %.0f s of the field string at %.3g rad/s (%s)", total, omega,
+                simulated_law.label)
+    result = simulator.run(
+        omega, total, sim_values, eta=eta, input_dt=dt,
+        channels={name: signals[name] for name in simulated_law.channels},
+        top_speed=top_speed if hidden == "top_drive" else None,
+    )
+    keep = result.time >= warmup_s - 1e-9
+    truth_data = result.data[keep].copy()
+    truth_data[:, 0] -= warmup_s
+    truth = SimulationResult(
+        data=truth_data, omega=result.omega, scheme=result.scheme, dt_s=result.dt_s,
+        wall_s=result.wall_s, backend=result.backend, stats=result.stats,
+    )
+    time = truth.time
+    n = time.size
+    channels = {name: signal[start:start + n] for name, signal in signals.items()}
+    record_eta = eta[start:start + n]
+
+    # ---- measurement
+    torque = truth.torque_on_bit
+    if hidden == "sensor_lag":
+        # The torque recorded at t is the torque at t - tau (interpolated on the full run).
+        tau = record_values["lag_tau"]
+        torque = np.interp(time + warmup_s - tau, result.time, result.torque_on_bit)
+    clean = {"bit_speed_rad_s": truth.bit_speed, "torque_on_bit_Nm": torque, **channels}
+    rng = streams[_STREAM_NOISE]
+    window = smoothing_window(smoothing_s, sample_rate_hz)
+    frame = pd.DataFrame({"time_s": time})
+    for name in RECORD_COLUMNS[1:]:
+        # Draw every channel's noise even at level 0, so each channel's noise does not depend
+        # on the other channels' levels.
+        draw = rng.standard_normal(n)
+        frame[name] = moving_average(clean[name] + noise[name] * draw, window)
+
+    command = (
+        f"drillid synth --hidden {hidden or 'none'} --out FILE --seed {seed} "
+        f"--eta-scale {eta_scale:g} --duration {duration:g} --omega {omega:g} "
+        f"--sample-rate {sample_rate_hz:g} --smoothing {smoothing_s:g} "
+        f"--speed-noise {noise['bit_speed_rad_s']:g} --torque-noise {noise['torque_on_bit_Nm']:g}"
+    )
+    other_noise = {k: v for k, v in noise.items()
+                   if k not in ("bit_speed_rad_s", "torque_on_bit_Nm") and v != DEFAULT_NOISE[k]}
+    if law_values or hidden_values or warmup_s != DEFAULT_WARMUP_S or other_noise:
+        command += "  (plus Python-only options: see the other entries)"
+    how_made = {
+        "generator": "drillid.synth.generate",
+        "command": command,
+        "drillid_version": __version__,
+        "seed": seed,
+        "hidden_effect": hidden if hidden is not None else "none",
+        "eta_scale": eta_scale,
+        "eta_psd": "PaperPSD(f0=0.27, A0=-7.6, a=-3.13, b=-11.67), the paper's Eq. (15), "
+                   f"standard deviation times {eta_scale:g}",
+        "omega_rad_s": omega,
+        "duration_s": duration,
+        "warmup_s": warmup_s,
+        "sample_rate_hz": sample_rate_hz,
+        "smoothing": (f"centred moving average over {window} samples "
+                      f"({window / sample_rate_hz:g} s)" if window > 1 else "none"),
+        "sensor_noise_std": noise,
+        "string": string.name,
+        "scheme": f"{simulator.scheme_name}, dt = {simulator.dt:g} s",
+        "true_law": model_law.label,
+        "true_values": record_values,
+        "channels": (
+            f"wob_N: {WOB_MEAN_N:g} N with {WOB_RELATIVE_STD:.0%} slow variation (periods "
+            f"{WOB_PERIODS_S[0]:g}-{WOB_PERIODS_S[1]:g} s); depth_m: from "
+            f"{float(string.length_m):g} m at {ROP_M_PER_H:g} m/h x WOB / mean WOB; "
+            + ("top_speed_rad_s: omega x (1 + 5 % wander + 2 % ripple at 0.25 Hz), driving "
+               "the string" if hidden == "top_drive" else "top_speed_rad_s: constant omega")
+        ),
+        "measurement": ("torque channel delayed by lag_tau; " if hidden == "sensor_lag" else "")
+        + "white Gaussian noise per channel, then the moving average",
+        "note": (
+            "with the paper's printed law the bit does not fully stick at 12.6 rad/s (minimum "
+            "speed about 0.9 rad/s); full stick phases come from the stiction effect"
+        ),
+    }
+    return SyntheticRecord(
+        frame=frame, truth=truth, law=model_law, values=record_values, channels=channels,
+        eta=record_eta, how_made=how_made,
+    )
+
+
+def make_measurements(hidden: str | None = None, **options: Any) -> pd.DataFrame:
+    """The measurement record of :func:`generate` (a DataFrame with canonical columns).
+
+    ``frame.attrs["how_made"]`` carries the generation description written to data cards.
+    """
+    record = generate(hidden, **options)
+    frame = record.frame.copy()
+    frame.attrs["how_made"] = record.how_made
+    return frame
+
+
+# ---------------------------------------------------------------------------------- files
+def card_content(data_file: str, how_made: Mapping[str, Any], description: str,
+                 sample_rate_hz: float) -> dict[str, Any]:
+    """The TOML data card (format of :func:`drillid.data.columns.read_data_card`)."""
+    columns = {
+        key: {"name": column.name, "unit": column.unit}
+        for key, column in COLUMNS.items() if column.name in RECORD_COLUMNS
+    }
+    return {
+        "data": {
+            "file": data_file,
+            "description": description,
+            "synthetic": True,
+            "sample_rate_hz": sample_rate_hz,
+            "source": f"drillid {__version__} synthetic generator (drillid.synth)",
+            "how_made": _toml_ready(how_made),
+        },
+        "columns": columns,
+    }
+
+
+def _toml_ready(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return {str(k): _toml_ready(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_toml_ready(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None:
+        return "none"
+    return value
+
+
+def write_record(
+    path: str | Path,
+    hidden: str | None = None,
+    *,
+    card: bool = True,
+    description: str | None = None,
+    record: SyntheticRecord | None = None,
+    **options: Any,
+) -> tuple[Path, Path | None]:
+    """Generate a record and write it as CSV or Parquet, with a TOML data card next to it.
+
+    Parameters
+    ----------
+    path
+        Output file; ``.csv`` or ``.parquet`` (the card is the same path with ``.toml``).
+    hidden, options
+        Arguments of :func:`generate`.
+    card
+        Write the data card.
+    description
+        The card's description; the default says it is synthetic without naming the effect.
+    record
+        An already generated record to write instead of generating one.
+
+    Returns
+    -------
+    (data_path, card_path)
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".csv", ".parquet"):
+        raise ConfigError(f"output file {path} must end in .csv or .parquet")
+    if record is None:
+        record = generate(hidden, **options)
+    elif hidden is not None or options:
+        raise ConfigError("pass either record= or the generator's arguments, not both")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".csv":
+        # 8 significant digits keep depth (thousands of metres) to the millimetre.
+        record.frame.to_csv(path, index=False, float_format="%.8g")
+    else:
+        record.frame.to_parquet(path, index=False)
+    card_path = None
+    if card:
+        card_path = path.with_suffix(".toml")
+        rate = float(record.how_made["sample_rate_hz"])
+        text = description or (
+            "SYNTHETIC field-like downhole record made by drillid's generator: the paper's field "
+            f"string at {record.how_made['omega_rad_s']:g} rad/s, "
+            f"{record.how_made['duration_s']:g} s at {rate:g} Hz, with sensor noise and "
+            "window-average smoothing. Not a measurement."
+        )
+        content = card_content(path.name, record.how_made, text, rate)
+        card_path.write_text(
+            "# Data card of a SYNTHETIC record (drillid.synth). [data.how_made] says how it was\n"
+            "# made, including any hidden effect: it is for people, analyses read [columns].\n"
+            + tomli_w.dumps(content),
+            encoding="utf-8",
+        )
+    logger.info("wrote %s (%d samples)%s", path, len(record.frame),
+                f" and {card_path}" if card_path else "")
+    return path, card_path
