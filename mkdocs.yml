@@ -6,6 +6,9 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Theory: theory.md
+  - Calibration: calibration.md
+  - Calibration of the lab record: calibration-lab.md
+  - Effect library: effects.md
   - CLI reference: cli.md
   - Validation: validation.md
   - Performance: performance.md

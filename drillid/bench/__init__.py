@@ -8,4 +8,5 @@ computed between numbers measured in the same run.
 #: case name -> "module:function"
 CASES: dict[str, str] = {
     "B1": "drillid.bench.integrator:run",
+    "LAWFIT": "drillid.bench.lawfit:run",
 }

@@ -17,6 +17,8 @@ from drillid import __version__
 #: command name -> "module:attribute" (one line per command; keep sorted).
 COMMANDS: dict[str, str] = {
     "bench": "drillid.cli.bench:bench",
+    "calibrate": "drillid.cli.calibrate:calibrate",
+    "calibrate-lab-report": "drillid.cli.calibrate:calibrate_lab_report",
     "demo": "drillid.cli.demo:demo",
     "simulate": "drillid.cli.simulate:simulate",
     "synth": "drillid.cli.synth:synth",

@@ -177,6 +177,25 @@ class Simulator:
             logger.warning(message)
             return None
 
+    def with_string(self, string: StringDescription) -> Simulator:
+        """A simulator for another string of the same structure (same number of modes).
+
+        The compiled kernels are shared: the string's modal data are run-time constants, so a
+        change of damping, geometry or mesh never triggers a rebuild.
+        """
+        if string.modes != self.string.modes:
+            raise ConfigError(
+                f"with_string keeps the kernels of {self.string.modes} modes; the new string "
+                f"has {string.modes}: build a new Simulator instead"
+            )
+        other = Simulator(string, self.law, scheme=self.scheme_name, dt=self.dt,
+                          output_dt=self.output_dt, backend=self.requested_backend,
+                          rtol=self.rtol, max_iter=self.max_iter)
+        for name in ("kernels", "compiled"):
+            if name in self.__dict__:
+                other.__dict__[name] = self.__dict__[name]
+        return other
+
     @property
     def backend(self) -> str:
         return "compiled" if self.compiled is not None else "casadi"

@@ -1,0 +1,1032 @@
+"""Fit of the bit-rock law (Eq. 11-12 plus any effects) to measured torque, with Ipopt.
+
+What is fitted
+--------------
+The law gives the torque on bit while the bit *slips*. During stick the bit does not turn, the
+torque is whatever the twisted string applies (anything between zero and the break-away
+torque) and the measured speed is sensor noise around zero, so stick samples carry no
+information about the law and would bias it towards the string's static torque. They are
+excluded, together with ``margin_s`` on each side of every stick phase (the acceleration
+estimate smears across the corner) and any sample with a non-positive speed (Eq. 11 is defined
+for w > 0). Samples flagged by the loader on a channel the law uses are excluded too. See
+:func:`drillid.data.slip_mask`.
+
+Targets: ``"slip"`` fits every remaining sample; ``"mean_cycle"`` fits the slip part of the
+phase-averaged cycle (:func:`drillid.data.mean_cycle`), the paper's "mean field data cycle".
+
+Formulation
+-----------
+One CasADi NLP per fit: the law's ``Function`` is mapped over all samples
+(``law.function.map(n)`` with the parameter input shared), and the samples, torques and weights
+are *parameters* of the NLP, so 30 000 samples cost Ipopt iterations in compiled-graph
+evaluation, not Python loops, and the same solver serves every start and every bootstrap
+replicate. Parameters are optimised in normalised units ``z = p / s`` with ``s`` the magnitude
+of the starting value (``b0`` is thus relative to the torque level), the objective is the mean
+squared residual divided by the mean squared torque, and ``0 < b4 < b5`` is a constraint
+``b5 - b4 >= 1e-3``. Several deterministic starts (the data-driven :meth:`LawFit.guess` and
+log-normal perturbations of it with a fixed seed) are solved; the lowest objective wins.
+
+``b1`` (steepness of the Coulomb term at zero speed) changes the torque only for
+``|w| < ~3 / b1``: for the paper's ``b1 = 938`` that is below 0.003 rad/s, deep inside the stick
+band that is excluded, so slip samples cannot determine it. It is fixed at its default unless
+``fixed`` says otherwise (``fixed={}`` fits it and the identifiability check will flag it).
+
+Uncertainty: see :mod:`drillid.identify.uncertainty` (HAC sandwich by default; circular block
+bootstrap on request). Residuals are dominated by the correlated fluctuation eta, so the iid
+formula would understate the errors several-fold.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time as timer
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from drillid.data.checks import fill_gaps, sampling_rate
+from drillid.data.load import Measurements
+from drillid.data.preprocess import (
+    bit_acceleration,
+    lowpass,
+    mean_cycle,
+    segment_cycles,
+    segment_phases,
+    slip_mask,
+)
+from drillid.errors import ConfigError, DataError, FitError
+from drillid.identify.uncertainty import (
+    CovarianceEstimate,
+    bootstrap_covariance,
+    correlation_from_covariance,
+    hac_covariance,
+)
+from drillid.model.law import BitRockLaw
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["LawFit", "PreparedData", "prepare_data", "synthetic_record"]
+
+TIME, SPEED, TORQUE = "time_s", "bit_speed_rad_s", "torque_on_bit_Nm"
+ACCELERATION = "bit_acceleration_rad_s2"
+REQUIRED = (TIME, SPEED, TORQUE)
+#: Smallest gap kept between b4 and b5 (Eq. 11 asks 0 < b4 < b5).
+EXPONENT_GAP = 1e-3
+SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+#: Correlation above which a pair of parameters is reported as not separable.
+CORRELATION_LIMIT = 0.99
+#: Condition number of the normalised curvature above which the fit is reported as near-singular.
+CONDITION_LIMIT = 1e10
+
+
+# ---------------------------------------------------------------------------------- data
+@dataclass
+class PreparedData:
+    """The record as the fit sees it (after filtering and derivative estimation).
+
+    Attributes
+    ----------
+    time, speed, acceleration, torque
+        Full-record arrays (masked samples filled by interpolation, for plotting only).
+    channels
+        Extra channels the law needs, by canonical name.
+    used
+        Mask of the samples the law may be fitted to.
+    reasons
+        Counts of excluded samples by reason (a sample may have several).
+    sample_rate_hz
+        Uniform sample rate.
+    stick
+        Mask of the stick phases.
+    threshold_rad_s
+        Stick threshold.
+    valid
+        Samples not flagged by the loader on the channels the law uses.
+    """
+
+    time: np.ndarray
+    speed: np.ndarray
+    acceleration: np.ndarray
+    torque: np.ndarray
+    channels: dict[str, np.ndarray]
+    used: np.ndarray
+    reasons: dict[str, int]
+    sample_rate_hz: float
+    stick: np.ndarray
+    threshold_rad_s: float
+    valid: np.ndarray | None = None
+
+    @property
+    def frame(self) -> pd.DataFrame:
+        return pd.DataFrame({TIME: self.time, SPEED: self.speed, ACCELERATION: self.acceleration,
+                             TORQUE: self.torque, **self.channels})
+
+
+def _as_measurements(data: Measurements | pd.DataFrame, needed: Sequence[str]) -> Measurements:
+    if isinstance(data, Measurements):
+        frame = data.frame
+    elif isinstance(data, pd.DataFrame):
+        frame = data
+    else:
+        raise DataError(
+            f"expected drillid.data.Measurements or a pandas DataFrame, got {type(data).__name__};"
+            " load files with drillid.data.load_measurements"
+        )
+    missing = [c for c in needed if c not in frame.columns]
+    if missing:
+        raise DataError(
+            f"the data lacks column(s) {', '.join(missing)} that the fit needs (it has: "
+            f"{', '.join(map(str, frame.columns))}); map them when loading, e.g. "
+            "--columns 'time=T,bit_speed=W:rpm,torque_on_bit=TOB:N m,wob=WOB:N'"
+        )
+    if isinstance(data, Measurements):
+        return data
+    frame = frame.reset_index(drop=True)
+    time = frame[TIME].to_numpy(dtype=float)
+    if time.size < 10 or not np.all(np.isfinite(time)):
+        raise DataError("time_s must be finite with at least 10 samples")
+    rate, regular = sampling_rate(time)
+    if not regular:
+        raise DataError(
+            "the frame is not uniformly sampled; load it with "
+            "load_measurements(..., resample_hz=...) first"
+        )
+    flags = pd.DataFrame(
+        {f"nan:{c}": ~np.isfinite(frame[c].to_numpy(dtype=float)) for c in frame.columns
+         if c != TIME},
+        index=frame.index,
+    )
+    valid = ~flags.any(axis=1).to_numpy()
+    return Measurements(frame=frame.astype(float), valid=valid, flags=flags,
+                        source=Path("<DataFrame>"), sha256="", sample_rate_hz=float(rate))
+
+
+def prepare_data(
+    data: Measurements | pd.DataFrame,
+    channels: Sequence[str] = (),
+    *,
+    lowpass_hz: float | None = None,
+    acceleration_window_s: float = 0.1,
+    margin_s: float = 0.05,
+    stick_threshold_rad_s: float | None = None,
+    mask: np.ndarray | None = None,
+) -> PreparedData:
+    """Filter, differentiate and mask a record for a law fit.
+
+    Parameters
+    ----------
+    data
+        Loaded measurements or a frame with canonical columns.
+    channels
+        Canonical columns the law's effects need (``law.channels``).
+    lowpass_hz
+        Zero-phase low-pass of speed, torque and channels before anything else (the UFRJ
+        authors use 10 Hz); None to use the data as given.
+    acceleration_window_s
+        Savitzky-Golay window of the acceleration estimate (used when the data has no
+        ``bit_acceleration_rad_s2`` column).
+    margin_s, stick_threshold_rad_s
+        Passed to :func:`drillid.data.slip_mask`.
+    mask
+        Extra user mask (True = may be used), same length as the record.
+    """
+    measurements = _as_measurements(data, [*REQUIRED, *channels])
+    frame = measurements.frame
+    n = len(frame)
+    rate = measurements.sample_rate_hz
+    columns = (SPEED, TORQUE, *channels)
+    valid_fit = measurements.valid_for(*columns)
+    time = frame[TIME].to_numpy(dtype=float)
+    signals = {c: fill_gaps(frame[c].to_numpy(dtype=float), measurements.valid_for(c))
+               for c in columns}
+    if lowpass_hz is not None:
+        signals = {c: lowpass(v, rate, lowpass_hz) for c, v in signals.items()}
+    if ACCELERATION in frame.columns:
+        acceleration = fill_gaps(frame[ACCELERATION].to_numpy(dtype=float),
+                                 np.isfinite(frame[ACCELERATION].to_numpy(dtype=float)))
+    else:
+        acceleration = bit_acceleration(time, signals[SPEED], window_s=acceleration_window_s)
+    slip = slip_mask(measurements, margin_s=margin_s, threshold_rad_s=stick_threshold_rad_s,
+                     columns=columns)
+    phases = segment_phases(signals[SPEED], stick_threshold_rad_s, sample_rate_hz=rate)
+    positive = signals[SPEED] > 0.0
+    used = slip & positive
+    if mask is not None:
+        mask = np.asarray(mask, dtype=bool)
+        if mask.shape != (n,):
+            raise DataError(f"mask has shape {mask.shape}; the record has {n} samples")
+        used &= mask
+    reasons = {
+        "flagged": int((~valid_fit).sum()),
+        "stick_or_near_stick": int((valid_fit & ~slip).sum()),
+        "non_positive_speed": int((~positive).sum()),
+        "user_mask": 0 if mask is None else int((~mask).sum()),
+    }
+    return PreparedData(
+        time=time, speed=signals[SPEED], acceleration=np.asarray(acceleration, dtype=float),
+        torque=signals[TORQUE], channels={c: signals[c] for c in channels}, used=used,
+        reasons=reasons, sample_rate_hz=rate, stick=phases.stick,
+        threshold_rad_s=phases.threshold_rad_s, valid=valid_fit,
+    )
+
+
+# ---------------------------------------------------------------------------------- fit
+class LawFit:
+    """Least-squares fit of a bit-rock law to torque-on-bit samples, with Ipopt via CasADi.
+
+    Parameters
+    ----------
+    law
+        ``"paper"``, ``"base"`` (no hysteresis: the paper's law with ``beta1 = 0``) or a
+        :class:`~drillid.model.law.BitRockLaw`.
+    effects
+        Extra effect names added to a named law.
+    fixed
+        Parameter values held fixed, by name. None (default) fixes ``b1`` at its default (see
+        the module docstring); ``{}`` fits everything.
+    bounds
+        ``{name: (lower, upper)}`` replacing the declared bounds.
+    starts
+        Number of deterministic starts (the guess plus perturbations), or a list of starting
+        value mappings.
+    target
+        ``"slip"`` (all slip samples) or ``"mean_cycle"`` (slip part of the mean cycle).
+    uncertainty
+        ``"hac"`` (Newey-West sandwich) or ``"block_bootstrap"``.
+    bandwidth
+        HAC bandwidth / bootstrap block length in samples; None for the documented rule.
+    n_bootstrap
+        Bootstrap replicates.
+    lowpass_hz, acceleration_window_s, margin_s, stick_threshold_rad_s
+        Data preparation, see :func:`prepare_data`.
+    n_phase
+        Phase bins of the mean cycle.
+    max_iter, tol
+        Ipopt settings.
+    seed
+        Seed of the start perturbations and of the bootstrap.
+    progress
+        Show progress bars (starts, bootstrap).
+    screen_samples
+        With more fitted samples than this, the starts are first solved on an evenly
+        decimated subset of about this size and only the best is polished on all samples;
+        0 solves every start on all samples.
+    ipopt_options
+        Extra Ipopt options (without the ``ipopt.`` prefix).
+    hessian
+        ``"gauss_newton"`` (default; measured 2-5 times fewer iterations here) or ``"exact"``.
+
+    Attributes
+    ----------
+    params_ : dict
+        Every law parameter (fitted and fixed), by name.
+    std_errors_ : dict
+        Standard errors (NaN for fixed parameters).
+    covariance_, correlation_ : pandas.DataFrame
+        Over the fitted parameters.
+    fit_rmse_Nm_ : float
+        RMS torque residual over the fitted samples [N m].
+    residuals_ : numpy.ndarray
+        Measured minus model torque at the fitted samples.
+    n_samples_used_, n_samples_masked_ : int
+        Samples fitted and samples left out of the record.
+    ipopt_status_ : str
+        Return status of the winning start.
+    warnings_ : list of str
+        Identifiability and quality warnings.
+    starts_ : list of dict
+        Every start: its values, status, objective.
+    data_ : PreparedData
+        The record as fitted.
+    free_ : list of str
+        Names of the fitted parameters.
+    """
+
+    def __init__(
+        self,
+        law: str | BitRockLaw = "paper",
+        effects: Sequence[str] = (),
+        fixed: Mapping[str, float] | None = None,
+        bounds: Mapping[str, tuple[float, float]] | None = None,
+        starts: int | Sequence[Mapping[str, float]] = 4,
+        target: Literal["slip", "mean_cycle"] = "slip",
+        uncertainty: Literal["hac", "block_bootstrap"] = "hac",
+        bandwidth: int | None = None,
+        n_bootstrap: int = 200,
+        lowpass_hz: float | None = None,
+        acceleration_window_s: float = 0.1,
+        margin_s: float = 0.05,
+        stick_threshold_rad_s: float | None = None,
+        n_phase: int = 200,
+        max_iter: int = 500,
+        tol: float = 1e-10,
+        seed: int = 0,
+        progress: bool = False,
+        screen_samples: int = 3000,
+        ipopt_options: Mapping[str, Any] | None = None,
+        hessian: Literal["gauss_newton", "exact"] = "gauss_newton",
+    ) -> None:
+        self.law = law
+        self.effects = effects
+        self.fixed = fixed
+        self.bounds = bounds
+        self.starts = starts
+        self.target = target
+        self.uncertainty = uncertainty
+        self.bandwidth = bandwidth
+        self.n_bootstrap = n_bootstrap
+        self.lowpass_hz = lowpass_hz
+        self.acceleration_window_s = acceleration_window_s
+        self.margin_s = margin_s
+        self.stick_threshold_rad_s = stick_threshold_rad_s
+        self.n_phase = n_phase
+        self.max_iter = max_iter
+        self.tol = tol
+        self.seed = seed
+        self.progress = progress
+        self.screen_samples = screen_samples
+        self.ipopt_options = ipopt_options
+        self.hessian = hessian
+
+    # ------------------------------------------------------------------ settings
+    def _law(self) -> BitRockLaw:
+        if isinstance(self.law, BitRockLaw):
+            return self.law.with_effects(*[e for e in self.effects
+                                           if e not in self.law.effect_names])
+        if not isinstance(self.law, str):
+            raise ConfigError(f"law must be 'paper', 'base' or a BitRockLaw, got {self.law!r}")
+        return BitRockLaw.named(self.law, self.effects)
+
+    def _settings(self, law: BitRockLaw) -> tuple[dict[str, float], dict[str, tuple[float, float]]]:
+        names = law.parameters.names
+        fixed = {"b1": law.parameters["b1"].default} if self.fixed is None else dict(self.fixed)
+        unknown = sorted((set(fixed) | set(self.bounds or {})) - set(names))
+        if unknown:
+            raise ConfigError(
+                f"unknown parameter(s) {', '.join(unknown)} in fixed/bounds; the law "
+                f"{law.label} has {', '.join(names)}"
+            )
+        for name, value in fixed.items():
+            law.parameters[name].check(value)
+        bounds = {p.name: (p.lower, p.upper) for p in law.parameters}
+        for name, pair in (self.bounds or {}).items():
+            try:
+                lower, upper = (float(v) for v in pair)
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"bounds for {name} must be (lower, upper), got {pair!r}"
+                ) from None
+            if not lower < upper:
+                raise ConfigError(f"bounds for {name}: lower {lower} must be below upper {upper}")
+            bounds[name] = (lower, upper)
+        if "b4" in fixed and "b5" in fixed and not fixed["b4"] < fixed["b5"]:
+            raise ConfigError(f"Eq. (11) needs 0 < b4 < b5; fixed b4 = {fixed['b4']}, "
+                              f"b5 = {fixed['b5']}")
+        if self.target not in ("slip", "mean_cycle"):
+            raise ConfigError(f"target must be 'slip' or 'mean_cycle', got {self.target!r}")
+        if self.uncertainty not in ("hac", "block_bootstrap"):
+            raise ConfigError(
+                f"uncertainty must be 'hac' or 'block_bootstrap', got {self.uncertainty!r}"
+            )
+        if self.target == "mean_cycle" and law.channels:
+            raise ConfigError(
+                f"target='mean_cycle' averages speed, acceleration and torque only, but the law "
+                f"needs channel(s) {', '.join(law.channels)}; use target='slip'"
+            )
+        if len(fixed) == len(names):
+            raise ConfigError("every parameter is fixed: nothing to fit")
+        return fixed, bounds
+
+    # ------------------------------------------------------------------ guess
+    def guess(self, data: Measurements | pd.DataFrame | PreparedData) -> dict[str, float]:
+        """Data-driven starting values.
+
+        ``b0`` is the least-squares torque scale with the other parameters at their defaults
+        (the law is linear in ``b0``), so it follows the data's torque level whether that is
+        3 N m (lab rig) or 10 kN m (field). ``beta2`` is set so that ``tanh(beta2 a)`` switches
+        over the typical acceleration of the record, ``3 / median |a|``. Effects supply their
+        own (:meth:`Effect.guess`).
+        """
+        law = self._law()
+        prepared = data if isinstance(data, PreparedData) else self._prepare(law, data)
+        used = prepared.used
+        if used.sum() < 10:
+            raise DataError(
+                f"only {int(used.sum())} samples are in slip and usable; the law cannot be "
+                "fitted (check the stick threshold, the masks, or use a longer record)"
+            )
+        values = law.parameters.defaults()
+        for effect in law.effects:
+            for name, value in effect.guess(prepared.frame[used]).items():
+                values[effect.parameter_prefix() + name] = float(value)
+        if "beta2" in values:
+            typical = float(np.median(np.abs(prepared.acceleration[used])))
+            if typical > 0:
+                lower, upper = law.parameters["beta2"].lower, law.parameters["beta2"].upper
+                values["beta2"] = float(np.clip(3.0 / typical, lower, upper))
+        values.update(self.fixed if self.fixed is not None else {})
+        values["b0"] = self._torque_scale(law, prepared, values)
+        return values
+
+    @staticmethod
+    def _torque_scale(law: BitRockLaw, prepared: PreparedData, values: dict[str, float]) -> float:
+        used = prepared.used
+        unit = law.evaluate(prepared.speed[used], prepared.acceleration[used],
+                            {**values, "b0": -1.0}, prepared.time[used],
+                            {c: v[used] for c, v in prepared.channels.items()})
+        denominator = float(np.dot(unit, unit))
+        if denominator <= 0 or not math.isfinite(denominator):
+            return law.parameters["b0"].default
+        b0 = -float(np.dot(unit, prepared.torque[used])) / denominator
+        lower, upper = law.parameters["b0"].lower, law.parameters["b0"].upper
+        return float(np.clip(b0, lower, upper))
+
+    def _prepare(self, law: BitRockLaw, data, mask=None) -> PreparedData:
+        return prepare_data(
+            data, law.channels, lowpass_hz=self.lowpass_hz,
+            acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
+            stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask,
+        )
+
+    # ------------------------------------------------------------------ targets
+    def _target_arrays(self, prepared: PreparedData) -> dict[str, np.ndarray]:
+        used = prepared.used
+        if self.target == "slip":
+            positions = np.flatnonzero(used)
+            return {"w": prepared.speed[used], "a": prepared.acceleration[used],
+                    "t": prepared.time[used], "T": prepared.torque[used],
+                    "channels": np.vstack([prepared.channels[c][used]
+                                           for c in prepared.channels])
+                    if prepared.channels else np.zeros((0, int(used.sum()))),
+                    "positions": positions, "n_grid": np.array(prepared.time.size)}
+        frame = pd.DataFrame({TIME: prepared.time, SPEED: prepared.speed,
+                              TORQUE: prepared.torque})
+        phases = segment_phases(prepared.speed, prepared.threshold_rad_s,
+                                sample_rate_hz=prepared.sample_rate_hz)
+        cycles = segment_cycles(prepared.time, prepared.speed, phases)
+        if len(cycles) < 2:
+            raise DataError(
+                f"target='mean_cycle' needs at least 2 complete stick-slip cycles, found "
+                f"{len(cycles)}; use target='slip' or a longer record"
+            )
+        # Cycles with flagged samples are left out of the average (the mean cycle's rule).
+        usable = prepared.valid
+        cycle = mean_cycle(frame, cycles, self.n_phase, valid=usable,
+                           acceleration=prepared.acceleration)
+        keep = (cycle["part"].to_numpy() == "slip") & (
+            cycle[f"{SPEED}_mean"].to_numpy() > prepared.threshold_rad_s)
+        positions = np.flatnonzero(keep)
+        self.mean_cycle_ = cycle
+        return {"w": cycle[f"{SPEED}_mean"].to_numpy()[keep],
+                "a": cycle[f"{ACCELERATION}_mean"].to_numpy()[keep],
+                "t": cycle[TIME].to_numpy()[keep], "T": cycle[f"{TORQUE}_mean"].to_numpy()[keep],
+                "channels": np.zeros((0, int(keep.sum()))), "positions": positions,
+                "n_grid": np.array(len(cycle))}
+
+    # ------------------------------------------------------------------ NLP
+    def _build(self, law: BitRockLaw, n: int, free: list[int], scales: np.ndarray,
+               base: np.ndarray, hessian_kind: str | None = None) -> dict[str, Any]:
+        n_par = len(law.parameters)
+        n_channels = len(law.channels)
+        n_rows = 5 + n_channels  # w, a, t, channels..., T, weight
+        # One sample as SX: its squared residual with exact gradient and Hessian in the
+        # normalised unknowns. Mapped with the unknowns shared and the outputs summed, this is
+        # a tight loop over compiled-graph calls; deriving the Hessian from the mapped MX graph
+        # instead costs about 20 times more per Ipopt iteration (measured).
+        z1 = ca.SX.sym("z", len(free))
+        w, a, t, channels, _ = law.symbols()
+        torque, weight = ca.SX.sym("T"), ca.SX.sym("weight")
+        selection = np.zeros((n_par, len(free)))
+        for j, index in enumerate(free):
+            selection[index, j] = scales[j]
+        p1 = ca.DM(base) + ca.mtimes(ca.DM(selection), z1)
+        tob1 = law.expression(w, a, t, channels, p1)
+        residual1 = torque - tob1
+        loss1 = 0.5 * weight * residual1**2
+        gradient1 = ca.gradient(loss1, z1)
+        if (hessian_kind or self.hessian) == "exact":
+            hessian1 = ca.hessian(loss1, z1)[0]
+        else:
+            # Gauss-Newton: positive semi-definite, so Ipopt needs no inertia correction on
+            # the long curved valleys of this law (b0-b2-beta1); exact at zero residual.
+            sensitivity = ca.jacobian(tob1, z1)
+            hessian1 = weight * ca.mtimes(sensitivity.T, sensitivity)
+        inputs1 = [z1, w, a, t, channels, torque, weight]
+        sample = ca.Function("sample", inputs1, [loss1, gradient1, hessian1])
+        per_sample = ca.Function("per_sample", inputs1, [residual1, ca.jacobian(tob1, z1).T])
+        shared = [True] + [False] * 6
+        summed = sample.map(n, shared, [True, True, True])
+        each = per_sample.map(n, shared, [False, False])
+
+        z = ca.MX.sym("z", len(free))
+        data = ca.MX.sym("data", n_rows * n)
+        table = ca.reshape(data, n_rows, n)
+        channel_rows = table[3 : 3 + n_channels, :] if n_channels else ca.MX(n_channels, n)
+        arguments = [z, table[0, :], table[1, :], table[2, :], channel_rows,
+                     table[3 + n_channels, :], table[4 + n_channels, :]]
+        loss, gradient, hessian = summed(*arguments)
+        residual, jacobian = each(*arguments)
+        names = law.parameters.names
+        p = ca.DM(base) + ca.mtimes(ca.DM(selection), z)
+        constraints = []
+        if "b4" in names and "b5" in names:
+            constraints.append(p[names.index("b5")] - p[names.index("b4")])
+        g = ca.vertcat(*constraints) if constraints else ca.MX(0, 1)
+        lam_f = ca.MX.sym("lam_f")
+        lam_g = ca.MX.sym("lam_g", g.numel())
+        # The constraint is linear, so only the objective contributes to the Hessian.
+        hess_lag = ca.Function("hess_lag", [z, data, lam_f, lam_g], [ca.triu(lam_f * hessian)],
+                               ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+        grad_f = ca.Function("grad_f", [z, data], [loss, gradient], ["x", "p"],
+                             ["f", "grad_f_x"])
+        options = {
+            "print_time": False,
+            "ipopt.print_level": 0,
+            "ipopt.sb": "yes",
+            # Gauss-Newton either converges in tens of iterations or crawls (then the exact
+            # Hessian takes over), so its budget is capped.
+            "ipopt.max_iter": int(self.max_iter if (hessian_kind or self.hessian) == "exact"
+                                  else min(self.max_iter, 100)),
+            "ipopt.tol": float(self.tol),
+            "ipopt.acceptable_tol": 1e-7,
+            # The bounds are wide and rarely active, so a small initial barrier parameter
+            # costs nothing and saves most iterations (measured: 15-25 instead of about 50).
+            "ipopt.mu_init": 1e-6,
+            "hess_lag": hess_lag,
+            "grad_f": grad_f,
+        }
+        options.update({f"ipopt.{k}": v for k, v in (self.ipopt_options or {}).items()})
+        solver = ca.nlpsol("lawfit", "ipopt", {"x": z, "p": data, "f": loss, "g": g}, options)
+        jacobian_function = ca.Function("jacobian", [z, data], [jacobian.T])
+        residual_function = ca.Function("residual", [z, data], [residual])
+        return {"solver": solver, "jacobian": jacobian_function, "residual": residual_function,
+                "n_rows": n_rows, "n_constraints": len(constraints)}
+
+    @staticmethod
+    def _data_vector(arrays: dict[str, np.ndarray], weights: np.ndarray,
+                     torque_scale: float) -> np.ndarray:
+        # Torques enter in units of their RMS and weights are normalised so that the
+        # objective is O(1) whatever the torque level and the sample count.
+        rows = [arrays["w"][None, :], arrays["a"][None, :], arrays["t"][None, :],
+                arrays["channels"], arrays["T"][None, :] / torque_scale,
+                (weights / weights.sum())[None, :]]
+        return np.vstack(rows).ravel(order="F")
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, data: Measurements | pd.DataFrame, mask: np.ndarray | None = None) -> LawFit:
+        """Fit the law; returns self.
+
+        Parameters
+        ----------
+        data
+            :class:`~drillid.data.Measurements` (masks from the loader are honoured) or a
+            DataFrame with ``time_s``, ``bit_speed_rad_s``, ``torque_on_bit_Nm``, the law's
+            channels, and optionally ``bit_acceleration_rad_s2``.
+        mask
+            Extra samples to leave out (False) on top of the stick/flag mask.
+        """
+        started = timer.perf_counter()
+        law = self._law()
+        fixed, bounds = self._settings(law)
+        prepared = self._prepare(law, data, mask)
+        self.law_ = law
+        self.data_ = prepared
+        start_values = self._start_list(law, prepared, fixed, bounds)
+        arrays = self._target_arrays(prepared)
+        n = arrays["w"].size
+        names = law.parameters.names
+        free = [i for i, name in enumerate(names) if name not in fixed]
+        if n <= 2 * len(free):
+            raise DataError(
+                f"{n} fitted samples cannot determine {len(free)} parameters; use a longer "
+                "record, target='slip', or fix parameters"
+            )
+        torque_scale = float(np.sqrt(np.mean(arrays["T"] ** 2)))
+        if not torque_scale > 0:
+            raise DataError("the measured torque is zero at every fitted sample")
+        first = start_values[0]
+        scales = np.array([abs(first[names[i]]) if first[names[i]] != 0 else 1.0 for i in free])
+        # The torque is fitted in RMS units, so b0 (and additive torques) scale with it.
+        unit_scale = np.array([torque_scale if law.parameters[names[i]].unit == "N m" else 1.0
+                               for i in free])
+        scales = scales / unit_scale
+        base = np.array([fixed.get(name, 0.0) for name in names], dtype=float)
+        base = base / np.array([torque_scale if law.parameters[name].unit == "N m" else 1.0
+                                for name in names])
+        build_started = timer.perf_counter()
+        problem = self._build(law, n, free, scales, base)
+        build_seconds = timer.perf_counter() - build_started
+        weights = np.ones(n)
+        vector = self._data_vector(arrays, weights, torque_scale)
+        lower = np.array([bounds[names[i]][0] for i in free]) / unit_scale / scales
+        upper = np.array([bounds[names[i]][1] for i in free]) / unit_scale / scales
+        g_bounds = ([EXPONENT_GAP], [math.inf]) if problem["n_constraints"] else ([], [])
+
+        def physical(z: np.ndarray) -> np.ndarray:
+            return np.asarray(z) * scales * unit_scale
+
+        self_free = [names[i] for i in free]
+        screen = self._screen_stride(n)
+        records: list[dict[str, Any]] = []
+        ipopt_seconds = evaluation_seconds = 0.0
+
+        def solve(solver, vector_, z0):
+            nonlocal ipopt_seconds, evaluation_seconds
+            solve_started = timer.perf_counter()
+            result = solver(x0=np.clip(z0, lower, upper), p=vector_, lbx=lower, ubx=upper,
+                            lbg=g_bounds[0], ubg=g_bounds[1])
+            ipopt_seconds += timer.perf_counter() - solve_started
+            stats = solver.stats()
+            evaluation_seconds += sum(float(v) for k, v in stats.items()
+                                      if k.startswith("t_wall_nlp_"))
+            status = str(stats.get("return_status", "unknown"))
+            objective = float(result["f"])
+            return {"status": status, "objective": objective,
+                    "iterations": int(stats.get("iter_count", 0)),
+                    "z": np.asarray(result["x"]).ravel(),
+                    "success": status in SUCCESS and math.isfinite(objective)}
+
+        if screen > 1:
+            # Screening: every start is solved on every `screen`-th sample (neighbouring
+            # samples are nearly equal at these rates, so the optimum barely moves), then the
+            # best is polished on all samples. This keeps several starts affordable.
+            subset = {key: (value[..., ::screen] if key not in ("positions", "n_grid") else value)
+                      for key, value in arrays.items()}
+            n_subset = subset["w"].size
+            screening = self._build(law, n_subset, free, scales, base)
+            subset_vector = self._data_vector(subset, np.ones(n_subset), torque_scale)
+        else:
+            screening, subset_vector = problem, vector
+        iterator = start_values
+        if self.progress and len(start_values) > 1:
+            from tqdm import tqdm
+
+            iterator = tqdm(start_values, desc="law fit starts", unit="start")
+        exact_screening: dict[str, Any] | None = None
+        for index, values in enumerate(iterator):
+            z0 = np.array([values[names[i]] for i in free]) / unit_scale / scales
+            record = solve(screening["solver"], subset_vector, z0)
+            if not record["success"] and self.hessian != "exact":
+                # Gauss-Newton can crawl along a valley that ends on a bound (measured on the
+                # lab rig: b4 -> 0, b5 -> 5); the exact Hessian then converges. Retry once.
+                if exact_screening is None:
+                    n_screen = subset_vector.size // screening["n_rows"]
+                    exact_screening = self._build(law, n_screen, free, scales, base, "exact")
+                retry = solve(exact_screening["solver"], subset_vector, z0)
+                retry["retried_exact_hessian"] = True
+                record = retry if retry["success"] or not record["success"] else record
+            record.update(start=index, values=dict(values), stage="screen" if screen > 1
+                          else "full",
+                          final=dict(zip(self_free, physical(record["z"]).tolist(),
+                                         strict=True)))
+            records.append(record)
+        good = [r for r in records if r["success"]]
+        if good and screen > 1:
+            chosen = min(good, key=lambda r: r["objective"])
+            polished = solve(problem["solver"], vector, chosen["z"])
+            if not polished["success"] and self.hessian != "exact":
+                exact = self._build(law, n, free, scales, base, "exact")
+                polished = solve(exact["solver"], vector, chosen["z"])
+                polished["retried_exact_hessian"] = True
+            polished.update(start=chosen["start"], values=chosen["values"], stage="full",
+                            final=dict(zip(self_free, physical(polished["z"]).tolist(),
+                                           strict=True)))
+            records.append(polished)
+            good = [polished] if polished["success"] else []
+        self.starts_ = [{k: v for k, v in r.items() if k != "z"} for r in records]
+        if not good:
+            statuses = ", ".join(sorted({r["status"] for r in records}))
+            raise FitError(
+                f"Ipopt did not converge from any of {len(records)} start(s) (return status: "
+                f"{statuses}; max_iter = {self.max_iter}). Hints: raise max_iter; check the "
+                "units of torque and speed (the fit works in normalised units, so a wrong "
+                "unit shows up as a bad shape, not a bad scale); narrow the bounds or give "
+                "starts closer to the data; fix poorly determined parameters (fixed={...}), "
+                "e.g. beta2 when the accelerations are large, or use law='base'"
+            )
+        best = min(good, key=lambda r: r["objective"])
+        z_hat = best["z"]
+        estimate = physical(z_hat)
+        params = {name: float(fixed[name]) if name in fixed else 0.0 for name in names}
+        for j, i in enumerate(free):
+            params[names[i]] = float(estimate[j])
+        self.params_ = params
+        self.free_ = [names[i] for i in free]
+        self.fixed_ = dict(fixed)
+        self.ipopt_status_ = best["status"]
+        self.objective_ = best["objective"]
+        self.ipopt_seconds_ = ipopt_seconds
+        self.evaluation_seconds_ = evaluation_seconds
+        self.build_seconds_ = build_seconds
+        self.torque_scale_Nm_ = torque_scale
+
+        residual = np.asarray(problem["residual"](z_hat, vector)).ravel() * torque_scale
+        jacobian_z = np.asarray(problem["jacobian"](z_hat, vector)) * torque_scale
+        jacobian = jacobian_z / (scales * unit_scale)[None, :]  # d model / d physical parameter
+        self.residuals_ = residual
+        self.fit_rmse_Nm_ = float(np.sqrt(np.mean(residual**2)))
+        self.n_samples_used_ = int(n) if self.target == "slip" else int(prepared.used.sum())
+        self.n_samples_masked_ = int(prepared.time.size - prepared.used.sum())
+        self.n_target_points_ = int(n)
+        self.positions_ = arrays["positions"]
+        self.n_grid_ = int(arrays["n_grid"])
+        self.jacobian_ = jacobian
+
+        covariance = self._covariance(problem, arrays, torque_scale, jacobian, residual,
+                                      physical, z_hat, lower, upper, g_bounds)
+        self.uncertainty_ = covariance
+        labels = self.free_
+        self.covariance_ = pd.DataFrame(covariance.covariance, index=labels, columns=labels)
+        self.correlation_ = pd.DataFrame(correlation_from_covariance(covariance.covariance),
+                                         index=labels, columns=labels)
+        errors = covariance.std_errors
+        self.std_errors_ = {name: math.nan for name in names}
+        for j, name in enumerate(labels):
+            self.std_errors_[name] = float(errors[j])
+        self.warnings_ = self._identifiability(jacobian_z, bounds, covariance)
+        for warning in self.warnings_:
+            logger.warning("law fit: %s", warning)
+        self.wall_seconds_ = timer.perf_counter() - started
+        logger.info("law fit %s: %s, rmse %.4g N m, %d samples, %s, %.2f s (Ipopt %.2f s)",
+                    law.label, params, self.fit_rmse_Nm_, n, self.ipopt_status_,
+                    self.wall_seconds_, ipopt_seconds)
+        return self
+
+    def _screen_stride(self, n: int) -> int:
+        if self.screen_samples is None or self.screen_samples <= 0:
+            return 1
+        return max(1, int(math.ceil(n / self.screen_samples)))
+
+    def _start_list(self, law: BitRockLaw, prepared: PreparedData, fixed: dict[str, float],
+                    bounds: dict[str, tuple[float, float]]) -> list[dict[str, float]]:
+        names = law.parameters.names
+        if not isinstance(self.starts, int):
+            starts = []
+            for given in self.starts:
+                unknown = sorted(set(given) - set(names))
+                if unknown:
+                    raise ConfigError(f"start values name unknown parameter(s) {unknown}")
+                values = {**self.guess(prepared), **dict(given), **fixed}
+                if "b0" not in given and "b0" not in fixed:
+                    values["b0"] = self._torque_scale(law, prepared, values)
+                starts.append(values)
+            if not starts:
+                raise ConfigError("starts is an empty list; give at least one start")
+            return starts
+        if self.starts < 1:
+            raise ConfigError(f"starts must be at least 1, got {self.starts}")
+        first = self.guess(prepared)
+        first = {n: float(np.clip(v, *bounds[n])) for n, v in first.items()}
+        starts = [first]
+        rng = np.random.default_rng(self.seed)
+        for _ in range(self.starts - 1):
+            values = dict(first)
+            for name in names:
+                if name in fixed or name == "b0":
+                    continue
+                lower, upper = bounds[name]
+                value = values[name]
+                if value > 0:
+                    value *= float(np.exp(rng.normal(0.0, 0.5)))
+                else:
+                    value += float(rng.normal(0.0, 0.1 * max(abs(value), 1.0)))
+                values[name] = float(np.clip(value, lower, upper))
+            if "b4" in values and "b5" in values and values["b4"] >= values["b5"] - EXPONENT_GAP:
+                values["b4"], values["b5"] = sorted((values["b4"], values["b5"]))
+                values["b5"] = max(values["b5"], values["b4"] + 0.1)
+            if "b0" not in fixed:
+                values["b0"] = self._torque_scale(law, prepared, values)
+            starts.append(values)
+        return starts
+
+    def _covariance(self, problem, arrays, torque_scale, jacobian, residual, physical, z_hat,
+                    lower, upper, g_bounds) -> CovarianceEstimate:
+        positions, n_grid = arrays["positions"], int(arrays["n_grid"])
+        if self.uncertainty == "hac":
+            return hac_covariance(jacobian, residual, positions, n_grid=n_grid,
+                                  bandwidth=self.bandwidth)
+        solver = problem["solver"]
+
+        def refit(weights: np.ndarray) -> np.ndarray | None:
+            if weights.sum() <= 0:
+                return None
+            vector = self._data_vector(arrays, weights, torque_scale)
+            result = solver(x0=z_hat, p=vector, lbx=lower, ubx=upper, lbg=g_bounds[0],
+                            ubg=g_bounds[1])
+            if str(solver.stats().get("return_status")) not in SUCCESS:
+                return None
+            return physical(np.asarray(result["x"]).ravel())
+
+        scores = residual[:, None] * jacobian
+        return bootstrap_covariance(refit, residual, positions, n_grid,
+                                    n_replicates=self.n_bootstrap, block=self.bandwidth,
+                                    scores=scores, seed=self.seed, progress=self.progress)
+
+    def _identifiability(self, jacobian_z: np.ndarray, bounds, covariance) -> list[str]:
+        warnings: list[str] = []
+        names = self.free_
+        if self.ipopt_status_ != "Solve_Succeeded":
+            warnings.append(f"Ipopt stopped with {self.ipopt_status_}, not a full convergence")
+        # Curvature in normalised units (each parameter relative to its start magnitude).
+        curvature = jacobian_z.T @ jacobian_z
+        eigenvalues, eigenvectors = np.linalg.eigh(curvature)
+        largest = float(eigenvalues[-1])
+        smallest = float(max(eigenvalues[0], 0.0))
+        condition = largest / smallest if smallest > 0 else math.inf
+        self.condition_number_ = condition
+        if condition > CONDITION_LIMIT:
+            direction = eigenvectors[:, 0]
+            order = np.argsort(-np.abs(direction))[:3]
+            involved = ", ".join(f"{names[i]} ({direction[i]:+.2f})" for i in order
+                                 if abs(direction[i]) > 0.1)
+            warnings.append(
+                f"near-singular curvature (condition number {condition:.2g}): the data barely "
+                f"constrain the combination {involved}; fix one of them"
+            )
+        correlation = correlation_from_covariance(covariance.covariance)
+        for i in range(len(names)):
+            for j in range(i + 1, len(names)):
+                if abs(correlation[i, j]) > CORRELATION_LIMIT:
+                    warnings.append(
+                        f"{names[i]} and {names[j]} are correlated at {correlation[i, j]:+.4f}: "
+                        "the data cannot tell them apart; fix one or use richer data"
+                    )
+        for name in names:
+            lower, upper = bounds[name]
+            value = self.params_[name]
+            near = 1e-3 * max(abs(value), 1e-12)
+            if abs(value - lower) <= near or abs(upper - value) <= near:
+                warnings.append(f"{name} = {value:.6g} sits on a bound [{lower:g}, {upper:g}]; "
+                                "its standard error is not meaningful")
+        if covariance.n_effective < 10 * len(names):
+            warnings.append(
+                f"only about {covariance.n_effective:.0f} effectively independent samples for "
+                f"{len(names)} parameters (residual correlation time "
+                f"{covariance.details.get('tau_samples', float('nan')):.0f} samples): the "
+                "standard errors are themselves uncertain; use a longer record"
+            )
+        return warnings
+
+    # ------------------------------------------------------------------ use
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "params_"):
+            raise FitError("this LawFit is not fitted yet; call fit(data) first")
+
+    def predict(
+        self,
+        speed: np.ndarray | Measurements | pd.DataFrame | None = None,
+        acceleration: np.ndarray | float = 0.0,
+        time: np.ndarray | float = 0.0,
+        channels: Mapping[str, Any] | None = None,
+    ) -> np.ndarray:
+        """Torque on bit [N m] of the fitted law.
+
+        ``predict()`` gives it on every sample of the fitted record; ``predict(data)`` on
+        another record (prepared the same way); ``predict(speed, acceleration, ...)`` on arrays.
+        """
+        self._check_fitted()
+        law = self.law_
+        if speed is None or isinstance(speed, Measurements | pd.DataFrame):
+            prepared = self.data_ if speed is None else self._prepare(law, speed)
+            return law.evaluate(prepared.speed, prepared.acceleration, self.params_,
+                                prepared.time, prepared.channels)
+        return law.evaluate(speed, acceleration, self.params_, time, channels)
+
+    def eta(self) -> np.ndarray:
+        """Experimental fluctuation ``T / T_law - 1`` (Eq. 14) on the fitted record.
+
+        NaN where the sample is not fitted (stick, flagged): the law does not set the torque
+        there.
+        """
+        self._check_fitted()
+        model = self.predict()
+        eta = np.full(model.size, np.nan)
+        used = self.data_.used
+        eta[used] = self.data_.torque[used] / model[used] - 1.0
+        return eta
+
+    def summary(self) -> dict[str, Any]:
+        """Plain-value summary (for JSON and parameter-file metadata)."""
+        self._check_fitted()
+        return {
+            "law": self.law_.label,
+            "effects": self.law_.effect_names,
+            "target": self.target,
+            "parameters": dict(self.params_),
+            "std_errors": dict(self.std_errors_),
+            "fixed": dict(self.fixed_),
+            "fit_rmse_Nm": self.fit_rmse_Nm_,
+            "n_samples_used": self.n_samples_used_,
+            "n_samples_masked": self.n_samples_masked_,
+            "masked_reasons": dict(self.data_.reasons),
+            "ipopt_status": self.ipopt_status_,
+            "uncertainty": self.uncertainty_.method,
+            "bandwidth_samples": self.uncertainty_.bandwidth,
+            "n_effective": self.uncertainty_.n_effective,
+            "correlation": {r: dict(row) for r, row in self.correlation_.iterrows()},
+            "warnings": list(self.warnings_),
+            "starts": [{"status": s["status"], "objective": s["objective"],
+                        "iterations": s["iterations"]} for s in self.starts_],
+            "wall_seconds": self.wall_seconds_,
+            "ipopt_seconds": self.ipopt_seconds_,
+            "nlp_evaluation_seconds": self.evaluation_seconds_,
+        }
+
+
+# ---------------------------------------------------------------------------------- twins
+def synthetic_record(
+    law: BitRockLaw,
+    values: Mapping[str, float],
+    *,
+    duration: float = 600.0,
+    sample_rate_hz: float = 50.0,
+    seed: int = 0,
+    eta_psd: Any | None = None,
+    noise_fraction: float = 0.005,
+    speed_noise_rad_s: float = 0.02,
+    smoothing_samples: int = 5,
+    peak_speed_range: tuple[float, float] = (8.0, 30.0),
+    slip_range_s: tuple[float, float] = (3.0, 7.0),
+    stick_range_s: tuple[float, float] = (1.0, 3.0),
+    stick_torque_factor: float = 1.0,
+    stick: bool = True,
+    speed_floor_rad_s: float = 2.0,
+) -> pd.DataFrame:
+    """A stick-slip-like record made from known law parameters (twin experiments).
+
+    The bit speed is prescribed cycle by cycle: a stick phase (speed exactly zero) and a slip
+    pulse ``W sin(pi u)`` with ``u = s^0.6`` (``s`` the normalised slip time; the exponent makes
+    the bit accelerate faster than it decelerates, as measured), peak ``W`` and durations drawn
+    per cycle from the given ranges. With ``stick=False`` the speed never stops: it oscillates
+    between ``speed_floor_rad_s`` and the peak (torsional oscillation without stick).
+
+    The torque in slip is the law times ``1 + eta`` (eta from ``GaussianProcess(eta_psd)``,
+    default :class:`~drillid.model.psd.PaperPSD`), plus white sensor noise of
+    ``noise_fraction`` times the RMS torque; in stick it is a ramp set by the string (from the
+    last slip torque to ``stick_torque_factor`` times the break-away torque), which the law does
+    not describe. Speed gets white noise of ``speed_noise_rad_s``. Both are then smoothed by a
+    centred moving average of ``smoothing_samples`` samples (the window smoothing of field
+    data). The columns are canonical; the acceleration is not given (the fit estimates it).
+    """
+    from drillid.model.gaussian import GaussianProcess
+    from drillid.model.psd import PaperPSD
+
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / sample_rate_hz
+    n = int(round(duration * sample_rate_hz)) + 1
+    time = np.arange(n) * dt
+    speed = np.zeros(n)
+    acceleration = np.zeros(n)
+    in_stick = np.zeros(n, dtype=bool)
+    cursor = 0.0
+    while cursor < duration:
+        stick_s = float(rng.uniform(*stick_range_s)) if stick else 0.0
+        slip_s = float(rng.uniform(*slip_range_s))
+        peak = float(rng.uniform(*peak_speed_range))
+        floor = 0.0 if stick else speed_floor_rad_s
+        stick_part = (time >= cursor) & (time < cursor + stick_s)
+        in_stick |= stick_part
+        start = cursor + stick_s
+        part = (time >= start) & (time < start + slip_s)
+        s = (time[part] - start) / slip_s
+        u = s**0.6
+        speed[part] = floor + (peak - floor) * np.sin(np.pi * u)
+        with np.errstate(divide="ignore"):
+            du_ds = np.where(s > 0, 0.6 * s ** (-0.4), 0.0)
+        acceleration[part] = (peak - floor) * np.pi * np.cos(np.pi * u) * du_ds / slip_s
+        cursor = start + slip_s
+    psd = eta_psd if eta_psd is not None else PaperPSD()
+    eta = GaussianProcess(psd, dt=dt, duration=duration).sample(
+        np.random.SeedSequence([seed, 1]))[:n]
+    law_torque = law.evaluate(speed, acceleration, values, time, None)
+    torque = law_torque * (1.0 + eta)
+    if stick:
+        break_away = float(-values.get("b0", law.parameters["b0"].default))
+        starts = np.flatnonzero(np.diff(in_stick.astype(int)) == 1) + 1
+        if in_stick[0]:
+            starts = np.concatenate([[0], starts])
+        for first in starts:
+            last = first
+            while last < n and in_stick[last]:
+                last += 1
+            begin = torque[first - 1] if first > 0 else break_away
+            torque[first:last] = np.linspace(begin, stick_torque_factor * break_away * 1.3,
+                                             last - first)
+    # Noise relative to the slip torque, so that the stick torque does not change it.
+    scale = float(np.sqrt(np.mean(law_torque[~in_stick] ** 2)))
+    torque = torque + rng.normal(0.0, noise_fraction * scale, n)
+    speed_measured = speed + rng.normal(0.0, speed_noise_rad_s, n)
+    if smoothing_samples > 1:
+        kernel = np.ones(smoothing_samples) / smoothing_samples
+        torque = np.convolve(torque, kernel, mode="same")
+        speed_measured = np.convolve(speed_measured, kernel, mode="same")
+    frame = pd.DataFrame({TIME: time, SPEED: speed_measured, TORQUE: torque})
+    frame.attrs.update(true_speed=speed, true_acceleration=acceleration, eta=eta,
+                       stick=in_stick, law_torque=law_torque)
+    return frame
