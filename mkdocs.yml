@@ -9,6 +9,10 @@ nav:
   - Calibration: calibration.md
   - Calibration of the lab record: calibration-lab.md
   - Effect library: effects.md
+  - Model discrepancy: diagnosis.md
+  - Diagnosis of the lab record: diagnosis-lab.md
+  - Stochastic model and sweep: stochastic.md
+  - Robust minimum speed: design.md
   - CLI reference: cli.md
   - Validation: validation.md
   - Performance: performance.md

@@ -8,5 +8,7 @@ computed between numbers measured in the same run.
 #: case name -> "module:function"
 CASES: dict[str, str] = {
     "B1": "drillid.bench.integrator:run",
+    "B2": "drillid.bench.sweep:run",
+    "DIAGNOSE": "drillid.bench.diagnose:run",
     "LAWFIT": "drillid.bench.lawfit:run",
 }

@@ -1,13 +1,164 @@
-"""``drillid demo``: the main job of the quick start, on files shipped in the repository."""
+"""``drillid demo``: the main job of the quick start, on files shipped in the repository.
+
+Two parts:
+
+1. the deterministic response of the paper's field string with the paper's law (figures and a
+   summary in ``OUT/response``);
+2. the model-discrepancy story on the shipped record ``field_data/synthetic_field_record.toml``:
+   compare the record with the paper's law, say where the law fails, diagnose which effect is
+   missing, add it and show the cross-validated error fall (figures and a JSON summary in
+   ``OUT/story``). Every number comes from :mod:`drillid.diagnose`; this module only orders the
+   calls and prints.
+"""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
+from typing import Any
 
 import click
 
-from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, reports_errors, write_json
+from drillid.cli.common import (
+    DEFAULT_PARAMS,
+    DEFAULT_STRING,
+    REPOSITORY_ROOT,
+    reports_errors,
+    write_json,
+)
 from drillid.cli.simulate import format_summary, run_model, run_summary
+
+#: The shipped record the story is told on.
+DEFAULT_RECORD = REPOSITORY_ROOT / "field_data" / "synthetic_field_record.toml"
+#: ``--quick``: the first 200 s of the record and 3 folds (enough stick-slip cycles for the
+#: verdict, a fraction of the cost).
+QUICK_WINDOW_S = (0.0, 200.0)
+QUICK_FOLDS = 3
+FULL_FOLDS = 5
+
+
+def _version_row(label: str, metrics: dict[str, Any]) -> dict[str, Any]:
+    """One row of the error-by-version figure from a :func:`compare_law` metrics dict."""
+    folds = metrics["cv_fold_rmse_Nm"]
+    return {"model": label, "cv_rmse_Nm": metrics["cv_rmse_Nm"],
+            "fold_min_Nm": min(folds), "fold_max_Nm": max(folds),
+            "fit_rmse_Nm": metrics["refit_rmse_Nm"]}
+
+
+def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
+                      window: tuple[float, float] | None) -> dict[str, Any]:
+    """Compare, locate, diagnose, add: the story of ``docs/notebooks/discrepancy_story.py``.
+
+    Parameters
+    ----------
+    record_path
+        A data card or record readable by :func:`drillid.data.load_measurements`.
+    out_dir
+        Folder for the story's figures.
+    n_folds
+        Contiguous blocks of every cross-validation.
+    window
+        Time window of the record [s]; None for all of it.
+
+    Returns
+    -------
+    dict
+        The JSON summary (also the source of everything printed).
+    """
+    import pandas as pd
+
+    from drillid.data import load_measurements
+    from drillid.diagnose.candidates import Diagnosis
+    from drillid.diagnose.compare import compare_law
+    from drillid.diagnose.residuals import residual_maps, summarize
+    from drillid.model.params_io import ModelParameters
+    from drillid.plots.diagnose import before_after, error_by_version, residual_map_figure
+
+    started = time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record = load_measurements(record_path, min_cycles=0, time_window=window)
+    paper = ModelParameters.paper()
+    frame = record.frame
+    span = (float(frame["time_s"].iloc[0]), float(frame["time_s"].iloc[-1]))
+    click.echo(f"\n== the discrepancy story on {record_path.name} ==")
+    click.echo(f"{len(frame)} samples at {record.sample_rate_hz:g} Hz, "
+               f"{span[0]:g}-{span[1]:g} s; {n_folds} cross-validation blocks")
+
+    click.echo("\n-- 1. compare: the paper's law (printed values) against the record --")
+    before = compare_law(record, paper.law, paper.values, n_folds=n_folds)
+    m = before.metrics
+    click.echo(f"RMSE {m['rmse_Nm']:.0f} N m (normalised {m['nrmse']:.3f}) on {m['n_used']} "
+               f"slip samples; the paper's structure refitted: in-sample {m['refit_rmse_Nm']:.0f}"
+               f" N m, cross-validated {m['cv_rmse_Nm']:.0f} N m")
+    maps_before = residual_maps(before, paper.psd)
+    where = summarize(maps_before)
+    click.echo("where it fails:")
+    for sentence in where:
+        click.echo(f"  - {sentence}")
+    figures = [residual_map_figure(maps_before, out_dir / "residual_maps_paper.png",
+                                   title=f"{paper.law.label}: residual (measured - model)")]
+
+    click.echo("\n-- 2. diagnose: which effect is missing? --")
+    diagnosis = Diagnosis(paper.law, values=paper.values, n_folds=n_folds,
+                          progress=True).fit(record)
+    diagnosis_report = diagnosis.to_dict()
+    for c in diagnosis.candidates_:
+        click.echo(f"  {c['effect']:18s} improvement {c['improvement']:+7.1%}  "
+                   f"{c['folds_improved']}/{c['n_folds']} folds  significant="
+                   f"{c['significant']!s:5s}  identifiable={c['identifiable']}")
+    verdict = diagnosis.verdict_
+    summary: dict[str, Any] = {
+        "record": str(record_path), "window_s": list(span), "n_folds": n_folds,
+        "compare": {"law": paper.law.label, "metrics": before.metrics,
+                    "where_it_fails": where},
+        "diagnosis": diagnosis_report, "verdict": verdict,
+    }
+    if verdict is None:
+        click.echo("verdict: none (no effect is both significant and identifiable)")
+        summary["figures"] = [str(p) for p in figures]
+        summary["wall_s"] = time.perf_counter() - started
+        return summary
+    winner = next(c for c in diagnosis.candidates_ if c["effect"] == verdict)
+    click.echo(f"verdict: {verdict}: removes {winner['improvement']:.1%} of the cross-validated"
+               f" mean-square error, improves {winner['folds_improved']} of "
+               f"{winner['n_folds']} folds")
+    click.echo(f"  {winner['explanation']}")
+
+    click.echo(f"\n-- 3. add {verdict} and watch the error fall --")
+    law = paper.law.with_effects(verdict)
+    fitted = diagnosis.scores_[verdict].full.values
+    after = compare_law(record, law, fitted, n_folds=n_folds)
+    # The "before" curve of the figure is the paper's structure refitted to the record, so the
+    # picture shows what the effect adds, not what recalibration alone would give.
+    refitted = compare_law(record, paper.law, before.metrics["refit_values"],
+                           cross_validation=False)
+    a = after.metrics
+    click.echo(f"cross-validated RMSE {m['cv_rmse_Nm']:.0f} -> {a['cv_rmse_Nm']:.0f} N m "
+               f"({1 - a['cv_rmse_Nm'] / m['cv_rmse_Nm']:.1%} lower); in-sample "
+               f"{m['refit_rmse_Nm']:.0f} -> {a['rmse_Nm']:.0f} N m")
+    maps_after = residual_maps(after, paper.psd)
+    remaining = summarize(maps_after)
+    click.echo(f"where {law.label} still fails:")
+    for sentence in remaining:
+        click.echo(f"  - {sentence}")
+    table = pd.DataFrame([_version_row(paper.law.label, m), _version_row(law.label, a)])
+    figures += [
+        before_after(refitted.predictions, after.predictions, out_dir / "before_after.png",
+                     (f"{paper.law.label} (refitted)", law.label)),
+        error_by_version(table, out_dir / "error_by_version.png",
+                         title=f"adding {verdict}: cross-validated error ({n_folds} blocks)"),
+        residual_map_figure(maps_after, out_dir / f"residual_maps_{verdict}.png",
+                            title=f"{law.label}: residual (measured - model)"),
+    ]
+    summary["after"] = {"law": law.label, "metrics": a, "where_it_fails": remaining}
+    summary["error"] = {
+        "cv_rmse_before_Nm": m["cv_rmse_Nm"], "cv_rmse_after_Nm": a["cv_rmse_Nm"],
+        "fit_rmse_before_Nm": m["refit_rmse_Nm"], "fit_rmse_after_Nm": a["rmse_Nm"],
+        "printed_values_rmse_Nm": m["rmse_Nm"],
+    }
+    summary["figures"] = [str(p) for p in figures]
+    summary["wall_s"] = time.perf_counter() - started
+    return summary
 
 
 @click.command()
@@ -18,9 +169,16 @@ from drillid.cli.simulate import format_summary, run_model, run_summary
               help="Top-drive speed [rad/s] (the field record's 12.6 rad/s).")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
               help="Simulated time [s].")
+@click.option("--record", "record_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=DEFAULT_RECORD, show_default=True,
+              help="Record the discrepancy story is told on.")
+@click.option("--quick", is_flag=True,
+              help=f"Story on the first {QUICK_WINDOW_S[1]:g} s of the record with "
+                   f"{QUICK_FOLDS} folds instead of all of it with {FULL_FOLDS}.")
 @reports_errors
-def demo(out_dir: Path, omega: float, duration: float) -> None:
-    """Simulate the paper's field string with the paper's law and save figures and a summary."""
+def demo(out_dir: Path, omega: float, duration: float, record_path: Path,
+         quick: bool) -> None:
+    """Simulate the paper's string, then compare, diagnose and fix the law on a shipped record."""
     out_dir.mkdir(parents=True, exist_ok=True)
     click.echo(f"== deterministic response of the paper's field string at {omega:g} rad/s ==")
     string, result, metrics = run_model(DEFAULT_STRING, DEFAULT_PARAMS, omega, duration,
@@ -35,3 +193,10 @@ def demo(out_dir: Path, omega: float, duration: float) -> None:
     click.echo(format_summary(summary))
     click.echo(f"figures: {', '.join(str(p) for p in written)}")
     click.echo(f"summary: {out_dir / 'response_summary.json'}")
+
+    story = discrepancy_story(record_path, out_dir / "story",
+                              QUICK_FOLDS if quick else FULL_FOLDS,
+                              QUICK_WINDOW_S if quick else None)
+    write_json(out_dir / "story_summary.json", story)
+    click.echo(f"figures: {', '.join(story['figures'])}")
+    click.echo(f"summary: {out_dir / 'story_summary.json'}")

@@ -45,7 +45,7 @@ def run_model(config, params, omega, duration, scheme, dt, seed=None, eta_scale=
 
     string = StringDescription.from_toml(config)
     parameters = ModelParameters.read(params)
-    string = _with_calibrated_string(string, parameters)
+    string = parameters.apply_to_string(string)
     simulator = Simulator(string, parameters.law, scheme=scheme, dt=dt)
     eta = None
     if seed is not None:
@@ -64,17 +64,6 @@ def run_model(config, params, omega, duration, scheme, dt, seed=None, eta_scale=
         )
     result = simulator.run(omega, duration, parameters.values, eta=eta, channels=channels)
     return string, result, result.metrics()
-
-
-def _with_calibrated_string(string, parameters):
-    """Apply string-level values from a calibrated parameter file (dynamic calibration)."""
-    table = parameters.string or {}
-    changes = {}
-    if "damping_ratios" in table:
-        changes["damping_ratios"] = tuple(float(v) for v in table["damping_ratios"])
-    if "damping_ratio_rest" in table:
-        changes["damping_ratio_rest"] = float(table["damping_ratio_rest"])
-    return string.with_options(**changes) if changes else string
 
 
 @click.command()

@@ -30,5 +30,7 @@ def validate(out: Path, string_path: Path, params: Path, quick: bool) -> None:
 
 
 def _extra_sections():
-    """Sections contributed by other capabilities (stochastic model, ...)."""
-    return []
+    """Sections contributed by other capabilities (the stochastic model and its sweep)."""
+    from drillid.reports.stochastic_validation import stochastic_section
+
+    return [stochastic_section]

@@ -48,6 +48,7 @@ from drillid import __version__
 from drillid.errors import ConfigError
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PSDModel, psd_from_dict
+from drillid.model.string import StringDescription
 
 KIND = "bit-rock parameters"
 
@@ -183,6 +184,17 @@ class ModelParameters:
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(tomli_w.dumps(self.to_document()))
         return path
+
+    def apply_to_string(self, string: StringDescription) -> StringDescription:
+        """``string`` with the string-level values of the ``[string]`` table (dynamic
+        calibration: modal damping ratios); unchanged when the table has none."""
+        table = self.string or {}
+        changes: dict[str, Any] = {}
+        if "damping_ratios" in table:
+            changes["damping_ratios"] = tuple(float(v) for v in table["damping_ratios"])
+        if "damping_ratio_rest" in table:
+            changes["damping_ratio_rest"] = float(table["damping_ratio_rest"])
+        return string.with_options(**changes) if changes else string
 
     def with_values(self, values: Mapping[str, float]) -> ModelParameters:
         return ModelParameters(self.law, {**self.values, **values}, dict(self.std_errors),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import tomllib
 from pathlib import Path
 
 import pandas as pd
@@ -75,11 +76,37 @@ def test_simulate_rejects_a_file_that_is_not_a_parameter_file(runner, tmp_path):
 
 
 def test_demo_runs_and_saves_figures(runner, tmp_path):
-    result = runner.invoke(cli, ["demo", "--out-dir", str(tmp_path), "--duration", "200"])
+    result = runner.invoke(cli, ["demo", "--out-dir", str(tmp_path), "--duration", "200",
+                                 "--quick"])
     assert result.exit_code == 0, result.output
     assert "gamma" in result.output
     assert (tmp_path / "response" / "bit_speed.png").exists()
     assert json.loads((tmp_path / "response_summary.json").read_text())["scheme"]
+    # The discrepancy story on the shipped record. Its data card says how it was made (hidden
+    # effect and true values); the analysis never reads that part, the test checks against it.
+    card = tomllib.loads((ROOT / "field_data" / "synthetic_field_record.toml").read_text())
+    how_made = card["data"]["how_made"]
+    hidden, truth = how_made["hidden_effect"], how_made["true_values"]
+    story = json.loads((tmp_path / "story_summary.json").read_text())
+    assert story["window_s"] == [0.0, 200.0] and story["n_folds"] == 3
+    assert story["compare"]["where_it_fails"], "the written summary is missing"
+    assert story["verdict"] == hidden
+    assert f"verdict: {hidden}" in result.output
+    winner = story["diagnosis"]["candidates"][0]
+    assert winner["effect"] == hidden and winner["significant"] and winner["identifiable"]
+    # The fitted strength of the effect is the generator's within 20 % (200 s of eta-driven
+    # data; measured 3 % off for the gain and speed).
+    for name, value in winner["parameters"].items():
+        if name in truth:
+            assert value == pytest.approx(truth[name], rel=0.2), name
+    error = story["error"]
+    # The cross-validated error with the hidden effect must fall clearly: measured 306 -> 245
+    # N m (20 %); the test asks for at least 10 %.
+    assert error["cv_rmse_after_Nm"] < 0.9 * error["cv_rmse_before_Nm"]
+    assert error["fit_rmse_after_Nm"] < error["fit_rmse_before_Nm"]
+    for name in ("residual_maps_paper.png", "before_after.png", "error_by_version.png",
+                 f"residual_maps_{hidden}.png"):
+        assert (tmp_path / "story" / name).stat().st_size > 10_000, name
 
 
 def test_validate_quick_writes_the_report(runner, tmp_path):

@@ -31,7 +31,10 @@ def test_every_parameter_is_documented_with_its_unit_default_and_bounds():
     rows = documented_rows()
     declared = {}
     for name in available_effects():
-        for parameter in get_effect(name).prefixed_parameters():
+        effect = get_effect(name)
+        if not type(effect).__module__.startswith("drillid.model.effects."):
+            continue  # registered by a test or a user plugin, not part of the library
+        for parameter in effect.prefixed_parameters():
             declared[parameter.name] = parameter
     missing = sorted(set(declared) - set(rows))
     assert not missing, f"undocumented parameters in docs/effects.md: {missing}"

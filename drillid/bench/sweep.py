@@ -1,0 +1,132 @@
+"""Benchmark case B2: throughput and scaling of the stochastic Monte Carlo sweep.
+
+Rows: 2000-s stochastic realizations per second per core (CPU time of a serial loop in one
+process, so other load on the machine does not distort it), a measured sub-sweep with the local
+pool on 1 and 2 workers (wall time; their ratio is the scaling), the paper's full study
+(22 speeds x 500 samples x 2000 s) projected from the 2-worker sub-sweep (its work rate plus
+its measured start-up and summary time), and the peak
+resident memory of the benchmark process plus its workers. The load average is reported
+because wall-time ratios are only meaningful on an otherwise idle machine.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+from drillid.model.gaussian import realization_seed
+from drillid.model.params_io import ModelParameters
+from drillid.model.string import StringDescription
+from drillid.sweep.executors import LocalExecutor, available_cores
+from drillid.sweep.plan import SweepConfig, make_tasks, omega_grid
+from drillid.sweep.run import run_sweep
+
+logger = logging.getLogger(__name__)
+
+REPOSITORY = Path(__file__).resolve().parents[2]
+FULL_STUDY_REALIZATIONS = 22 * 500
+FULL_STUDY_TARGET_S = 15 * 60.0
+SCALING_TARGET = 1.8
+MEMORY_TARGET_MB = 2048.0
+
+
+def _model() -> tuple[ModelParameters, StringDescription]:
+    model = ModelParameters.read(REPOSITORY / "calibration" / "paper.toml")
+    string = StringDescription.from_toml(REPOSITORY / "calibration" / "field_string.toml")
+    return model, string
+
+
+def _peak_memory_mb(workers: int) -> float:
+    """Peak RSS of this process plus ``workers`` times the largest finished child [MB].
+
+    ``ru_maxrss`` of RUSAGE_CHILDREN is the largest single descendant, so the sum is an upper
+    bound of the memory the sweep held at once.
+    """
+    own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    return (own + workers * child) / 1024.0
+
+
+def run(quick: bool = False) -> dict:
+    """Measure case B2 (``quick``: shorter runs and a smaller sub-sweep; indicative only)."""
+    model, string = _model()
+    duration = 500.0 if quick else 2000.0
+    load_start = os.getloadavg()[0]
+
+    # Throughput: a serial loop in this process (one simulator, compiled kernels loaded once).
+    config = SweepConfig.from_parameters(model, string, [6.0, 12.0, 20.0, 27.0], samples=1,
+                                         duration=duration)
+    simulator = config.simulation_spec().build()
+    simulator.run(12.0, duration, realization_seed(0, 0, 0))  # load kernels, warm the caches
+    count = 4 if quick else 12
+    cpu_start, wall_start = time.process_time(), time.perf_counter()
+    for k in range(count):
+        omega = config.omegas[k % len(config.omegas)]
+        simulator.realization(omega, duration, realization_seed(99, k % 4, k))
+    cpu = time.process_time() - cpu_start
+    wall = time.perf_counter() - wall_start
+    # Express in 2000-s realizations: the cost is proportional to the simulated time.
+    per_core = count * duration / 2000.0 / cpu
+
+    # Sub-sweep on 1 and 2 workers, the same plan. The scaling compares the work phase only:
+    # each pool is started and warmed (every worker spawned, kernels loaded) before the clock
+    # starts, since the start-up (about 1-2 s) would otherwise dominate a short sub-sweep.
+    samples = 3 if quick else 10
+    grid = omega_grid(6, 27, 7)  # 6, 13, 20, 27: cheap and costly speeds alike
+    sub = SweepConfig.from_parameters(model, string, grid, samples=samples, duration=duration)
+    spec = sub.simulation_spec()
+    tasks = make_tasks(sub, list(sub.items()), 1)
+    work = {}
+    for workers in (1, 2):
+        executor = LocalExecutor(workers)
+        executor.start(spec)
+        warm = make_tasks(sub, [(0, 0)] * (2 * workers), 1)
+        for _ in executor.map_unordered(spec, warm):
+            pass
+        started = time.perf_counter()
+        rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
+        work[workers] = time.perf_counter() - started
+        executor.close()
+        failed = sum(row["status"] != "ok" for row in rows)
+        if failed:
+            logger.warning("%d realizations failed in the B2 sub-sweep", failed)
+    # The same sub-sweep end to end through `run_sweep` (pool start, store, summary).
+    with tempfile.TemporaryDirectory(prefix="drillid-b2-") as folder:
+        started = time.perf_counter()
+        run_sweep(sub, Path(folder) / "sweep", LocalExecutor(2), progress=False)
+        end_to_end = time.perf_counter() - started
+    realizations = len(grid) * samples
+    scaling = work[1] / work[2]
+    rate_two = realizations * duration / 2000.0 / work[2]
+    overhead = max(end_to_end - work[2], 0.0)
+    projected = FULL_STUDY_REALIZATIONS / rate_two + overhead
+    memory = _peak_memory_mb(2)
+    load_end = os.getloadavg()[0]
+    rows = [
+        {"metric": "throughput (2000-s realizations / s / core, CPU time)",
+         "value": per_core, "unit": "1/s", "target": ">= 6.1",
+         "ok": per_core >= FULL_STUDY_REALIZATIONS / FULL_STUDY_TARGET_S / 2},
+        {"metric": "serial loop wall / CPU time", "value": wall / cpu, "unit": "-",
+         "target": "~1 if idle", "ok": True},
+        {"metric": f"sub-sweep {realizations} x {duration:g} s, 1 worker (work)",
+         "value": work[1], "unit": "s", "target": "-", "ok": True},
+        {"metric": f"sub-sweep {realizations} x {duration:g} s, 2 workers (work)",
+         "value": work[2], "unit": "s", "target": "-", "ok": True},
+        {"metric": "sub-sweep, 2 workers, end to end (drillid.sweep.run_sweep)",
+         "value": end_to_end, "unit": "s", "target": "-", "ok": True},
+        {"metric": "scaling 1 -> 2 workers", "value": scaling, "unit": "x",
+         "target": f">= {SCALING_TARGET}", "ok": scaling >= SCALING_TARGET},
+        {"metric": "full study projected (22 x 500 x 2000 s, 2 workers)", "value": projected,
+         "unit": "s", "target": "<= 900", "ok": projected <= FULL_STUDY_TARGET_S},
+        {"metric": "peak memory (process + 2 workers)", "value": memory, "unit": "MB",
+         "target": "<= 2048", "ok": memory <= MEMORY_TARGET_MB},
+        {"metric": "load average (start, end)", "value": f"{load_start:.1f},{load_end:.1f}",
+         "unit": "-", "target": f"< {available_cores()} for timing", "ok": True},
+    ]
+    return {"rows": rows, "quick": quick, "duration_s": duration, "sub_sweep_speeds": grid,
+            "sub_sweep_samples": samples, "work_s": work,
+            "end_to_end_s": end_to_end, "start_up_s": overhead, "cores": available_cores()}

@@ -1,0 +1,148 @@
+"""``drillid diagnose``: which physical effect is the model missing? (and the lab report)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from drillid.cli.common import reports_errors, write_json
+
+
+def load_record(data: Path, columns: str | None, window: str | None = None,
+                resample_hz: float | None = None):
+    """Load a record for comparison or diagnosis (records without stick are allowed)."""
+    from drillid.cli.common import parse_range
+    from drillid.data import load_measurements
+
+    time_window = None
+    if window:
+        start, stop, _ = parse_range(window, "--window")
+        time_window = (start, stop)
+    return load_measurements(data, columns, nan_policy="mask", min_cycles=0,
+                             resample_hz=resample_hz, time_window=time_window)
+
+
+def split_names(text: str | None) -> list[str] | None:
+    if text is None:
+        return None
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    return names
+
+
+def starting_model(params: Path | None, law_name: str | None):
+    """(law, values) from exactly one of --params and --law."""
+    from drillid.model.law import BitRockLaw
+    from drillid.model.params_io import ModelParameters
+
+    if (params is None) == (law_name is None):
+        raise click.UsageError(
+            "give exactly one of --params FILE (start from a calibrated model) or --law "
+            "base|paper (fit that structure to the data first)"
+        )
+    if params is not None:
+        parameters = ModelParameters.read(params)
+        return parameters.law, dict(parameters.values)
+    return BitRockLaw.named(law_name), None
+
+
+@click.command()
+@click.argument("data", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--params", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="Calibrated parameter file to start from.")
+@click.option("--law", "law_name", default=None,
+              help="Starting structure fitted to DATA first: base or paper.")
+@click.option("--effects", default=None,
+              help="Candidate effects, comma separated (default: every applicable one).")
+@click.option("--effect-file", "effect_files", multiple=True,
+              type=click.Path(dir_okay=False, path_type=Path),
+              help="Python file registering user effects (repeatable).")
+@click.option("--columns", default=None, help="Column mapping key=source[:unit],...")
+@click.option("--window", default=None, help="Time window START:STOP [s].")
+@click.option("--resample", "resample_hz", type=float, default=None,
+              help="Resample onto a uniform grid at this rate [Hz].")
+@click.option("--lowpass", "lowpass_hz", type=float, default=None,
+              help="Zero-phase low-pass of speed and torque [Hz] (the UFRJ authors use 10).")
+@click.option("--folds", "n_folds", type=int, default=5, show_default=True,
+              help="Contiguous time blocks of the cross-validation.")
+@click.option("--gap", "gap_s", type=float, default=None,
+              help="Gap between test block and training samples [s] (default: from the "
+                   "residual correlation time).")
+@click.option("--threshold", type=float, default=0.02, show_default=True,
+              help="Fraction of the CV mean-square error an effect must remove.")
+@click.option("--auto", "auto", is_flag=True,
+              help="Add significant effects one at a time until none is left.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              required=True, help="Output JSON file.")
+@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=None, help="Folder for the Markdown report and figures.")
+@reports_errors
+def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str | None,
+             effect_files: tuple[Path, ...], columns: str | None, window: str | None,
+             resample_hz: float | None, lowpass_hz: float | None, n_folds: int,
+             gap_s: float | None, threshold: float, auto: bool, json_path: Path,
+             report_dir: Path | None) -> None:
+    """Score every applicable effect missing from the model by blocked cross-validation."""
+    from drillid.diagnose.auto import AutoDiagnosis
+    from drillid.diagnose.candidates import Diagnosis
+    from drillid.diagnose.report import add_command, diagnosis_markdown, steps_markdown
+    from drillid.model.effects import get_effect, load_effect_file
+
+    for path in effect_files:
+        load_effect_file(path)
+    names = split_names(effects)
+    for name in names or []:
+        get_effect(name)  # unknown names fail before any work
+    law, values = starting_model(params, law_name)
+    record = load_record(data, columns, window, resample_hz)
+    options = {"n_folds": n_folds, "threshold": threshold, "lowpass_hz": lowpass_hz,
+               "progress": True}
+    if auto:
+        run = AutoDiagnosis(law, values, effects=names, gap_s=gap_s, **options).fit(record)
+        payload = run.to_dict()
+        write_json(json_path, payload)
+        click.echo(run.table().to_string(index=False))
+        click.echo(f"added: {', '.join(run.added_) or 'nothing'}; final model "
+                   f"{run.final_law_.label}")
+        if report_dir is not None:
+            from drillid.plots.diagnose import error_by_version
+
+            report_dir.mkdir(parents=True, exist_ok=True)
+            figure = error_by_version(run.table(), report_dir / "error_by_version.png")
+            text = "# drillid diagnose --auto\n\n" + steps_markdown(payload, figure.name)
+            (report_dir / "diagnosis.md").write_text(text)
+            click.echo(f"report: {report_dir / 'diagnosis.md'}")
+        return
+    diagnosis = Diagnosis(law, values=values, effects=names, gap_s=gap_s, **options).fit(record)
+    payload = diagnosis.to_dict()
+    write_json(json_path, payload)
+    click.echo(f"baseline {payload['model']['law']}: CV RMSE "
+               f"{payload['baseline']['cv_rmse_Nm']:.4g} N m")
+    for c in payload["candidates"]:
+        click.echo(f"  {c['effect']:18s} CV RMSE {c['cv_rmse_Nm']:.4g} N m, improvement "
+                   f"{c['improvement']:+.1%}, {c['folds_improved']}/{c['n_folds']} folds, "
+                   f"significant={c['significant']}, identifiable={c['identifiable']}")
+    verdict = payload["verdict"]
+    click.echo(f"verdict: {verdict}")
+    if verdict:
+        click.echo("add it: " + add_command(str(data), payload["model"]["effects"], verdict))
+    if report_dir is not None:
+        report_dir.mkdir(parents=True, exist_ok=True)
+        text = diagnosis_markdown(payload, str(data), [])
+        (report_dir / "diagnosis.md").write_text(text)
+        click.echo(f"report: {report_dir / 'diagnosis.md'}")
+
+
+@click.command("diagnose-lab-report")
+@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="Folder of the real lab record (default ../shared/data/lab_rig_real2018).")
+@click.option("--docs", "docs_dir", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("docs"), show_default=True, help="Where diagnosis-lab.md goes.")
+@click.option("--quick", is_flag=True, help="Fewer folds and a shorter window (for tests).")
+@reports_errors
+def diagnose_lab_report(data_dir: Path | None, docs_dir: Path, quick: bool) -> None:
+    """Run the whole diagnosis loop on the real lab record and write docs/diagnosis-lab.md."""
+    from drillid.reports.lab_diagnosis import write_report
+
+    path = write_report(data_dir=data_dir, docs_dir=docs_dir, quick=quick)
+    click.echo(f"wrote {path}")

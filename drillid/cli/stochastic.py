@@ -1,0 +1,80 @@
+"""``drillid stochastic``: one speed of the stochastic model, Figs 7-10 of the paper."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, reports_errors, write_json
+
+
+@click.command()
+@click.option("--params", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=DEFAULT_PARAMS, show_default=True, help="Parameter file (law and PSD).")
+@click.option("--string", "string_path", type=click.Path(exists=True, dir_okay=False,
+              path_type=Path), default=DEFAULT_STRING, show_default=True,
+              help="String description file.")
+@click.option("--omega", type=float, default=12.6, show_default=True,
+              help="Top speed [rad/s] (the field record: 12.6).")
+@click.option("--duration", type=float, default=2000.0, show_default=True,
+              help="Length of each run [s].")
+@click.option("--seed", type=int, default=0, show_default=True, help="Root seed.")
+@click.option("--cycles", type=int, default=750, show_default=True,
+              help="Stick-slip cycles to collect for the densities (the paper: 750).")
+@click.option("--max-realizations", type=int, default=50, show_default=True,
+              help="Upper bound on the runs used to collect the cycles.")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Folder for the figures and stochastic.json.")
+@reports_errors
+def stochastic(params: Path, string_path: Path, omega: float, duration: float, seed: int,
+               cycles: int, max_realizations: int, out: Path) -> None:
+    """Make the paper's Figs 7-10 for one top speed of the stochastic model.
+
+    Two realizations of eta (Fig. 7), torque against bit speed for one realization (Fig. 8),
+    deterministic against stochastic steady state (Fig. 9) and the densities of the stick and
+    slip durations over at least --cycles cycles (Fig. 10), plus OUT/stochastic.json.
+    """
+    from drillid.cli.sweep import load_model
+    from drillid.errors import ConfigError
+    from drillid.model.gaussian import realization_seed
+    from drillid.plots import stochastic as plots
+    from drillid.simulate.stochastic import StochasticSimulator, stick_slip_statistics
+
+    model, string = load_model(params, string_path)
+    if model.psd is None:
+        raise ConfigError(f"{params} has no [psd] table: the stochastic model needs the PSD of "
+                          "eta (see calibration/paper.toml)")
+    simulator = StochasticSimulator(string, model.law, model.values, model.psd)
+    times, etas = simulator.process(duration).times, simulator.process(duration).sample_many(
+        [realization_seed(seed, 0, 0), realization_seed(seed, 0, 1)])
+    figure_7 = plots.plot_eta_realizations(times, etas, out / "fig07_eta.png")
+    stochastic_run = simulator.run(omega, duration, realization_seed(seed, 0, 0))
+    deterministic_run = simulator.run(omega, duration, None)
+    figure_8 = plots.plot_torque_speed(stochastic_run, out / "fig08_torque_speed.png")
+    window = (0.6 * duration, 0.65 * duration)  # 1200-1300 s of a 2000-s run, as Fig. 9
+    figure_9 = plots.plot_steady_state(deterministic_run, stochastic_run,
+                                       out / "fig09_steady_state.png", window)
+    statistics = stick_slip_statistics(simulator, omega, min_cycles=cycles, duration=duration,
+                                       root_seed=seed, max_realizations=max_realizations,
+                                       progress=True)
+    figure_10 = plots.plot_stick_slip_densities(statistics, out / "fig10_stick_slip.png")
+    summary = {
+        "omega_rad_s": omega,
+        "eta_std_psd": model.psd.std(),
+        "eta_std_realizations": [float(e.std()) for e in etas],
+        "gamma_stochastic": simulator.metrics(stochastic_run).gamma,
+        "gamma_deterministic": simulator.metrics(deterministic_run).gamma,
+        "stick_slip": statistics.summary(),
+        "figures": [figure_7, figure_8, figure_9, figure_10],
+        "params": str(params),
+    }
+    write_json(out / "stochastic.json", summary)
+    if not statistics.sticks:
+        click.echo(f"the bit never sticks at {omega:g} rad/s with these parameters (minimum "
+                   "speed above the stick threshold): no stick phase, Fig. 10 is empty")
+    else:
+        click.echo(f"{statistics.n_cycles} cycles from {statistics.n_realizations} realizations:"
+                   f" mean stick {statistics.stick_durations_s.mean():.2f} s, mean slip "
+                   f"{statistics.slip_durations_s.mean():.2f} s")
+    click.echo(f"wrote {out}")

@@ -1,0 +1,103 @@
+"""``drillid sweep``: Monte Carlo stability sweep of the stochastic model over the top speed."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, parse_range, reports_errors
+
+
+def load_model(params: Path, string_path: Path):
+    """The parameter file and the string, with string-level values of a calibrated file."""
+    from drillid.model.params_io import ModelParameters
+    from drillid.model.string import StringDescription
+
+    model = ModelParameters.read(params)
+    return model, model.apply_to_string(StringDescription.from_toml(string_path))
+
+
+@click.command()
+@click.option("--params", type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              default=DEFAULT_PARAMS, show_default=True, help="Parameter file (law and PSD).")
+@click.option("--string", "string_path", type=click.Path(exists=True, dir_okay=False,
+              path_type=Path), default=DEFAULT_STRING, show_default=True,
+              help="String description file.")
+@click.option("--omega", default="6:27:1", show_default=True,
+              help="Top speeds START:STOP:STEP in rad/s (STOP included).")
+@click.option("--samples", type=int, default=500, show_default=True,
+              help="Realizations per speed (the paper: 500).")
+@click.option("--duration", type=float, default=2000.0, show_default=True,
+              help="Length of each run [s].")
+@click.option("--steady-from", type=float, default=None,
+              help="Start of the steady-state window [s]; default the second half of each run.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Root seed; realization (i, j) uses SeedSequence(seed, spawn_key=(i, j)).")
+@click.option("--threshold", type=float, default=0.5, show_default=True,
+              help="Severity threshold of P(gamma > threshold).")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="Results folder (created; an existing sweep there is resumed).")
+@click.option("--scheduler", default=None,
+              help="Dask scheduler address (tcp://host:8786); default a local process pool.")
+@click.option("--connect-timeout", type=float, default=10.0, show_default=True,
+              help="Seconds to wait for the Dask scheduler.")
+@click.option("--workers", type=int, default=None,
+              help="Local worker processes; default every available core.")
+@click.option("--chunk", type=int, default=None,
+              help="Realizations per task (default: about 8 tasks per worker, at most 25).")
+@click.option("--progress/--no-progress", default=True, show_default=True,
+              help="Show a progress bar with the ETA.")
+@reports_errors
+def sweep(params: Path, string_path: Path, omega: str, samples: int, duration: float,
+          steady_from: float | None, seed: int, threshold: float, out: Path,
+          scheduler: str | None, connect_timeout: float, workers: int | None,
+          chunk: int | None, progress: bool) -> None:
+    """Estimate the statistics of the stick-slip severity over a range of top speeds.
+
+    Per speed: mean severity, its 5-95 % band and P(gamma > threshold) with a Wilson interval,
+    plus the convergence function of Eq. (17). Results are stored as they arrive in
+    OUT/results (Parquet, one row per realization); rerunning the same command resumes an
+    interrupted sweep. Writes OUT/summary.json, OUT/summary.csv, OUT/envelope.png and
+    OUT/convergence.png.
+    """
+    from drillid.errors import SweepError
+    from drillid.plots.stochastic import plot_convergence, plot_envelope
+    from drillid.sweep.executors import DaskExecutor, LocalExecutor
+    from drillid.sweep.plan import SweepConfig, omega_grid
+    from drillid.sweep.run import run_sweep
+
+    start, stop, step = parse_range(omega, "--omega")
+    if step is None:
+        raise SweepError(f"--omega {omega!r} needs a step, START:STOP:STEP (e.g. 6:27:1)")
+    if scheduler and workers is not None:
+        raise click.UsageError("--workers sets the local pool; with --scheduler the cluster's "
+                               "workers are used: give one or the other")
+    model, string = load_model(params, string_path)
+    config = SweepConfig.from_parameters(model, string, omega_grid(start, stop, step), samples,
+                                         duration=duration, steady_from=steady_from,
+                                         root_seed=seed)
+    executor = (DaskExecutor(scheduler, connect_timeout).connect() if scheduler
+                else LocalExecutor(workers))
+    try:
+        outcome = run_sweep(config, out, executor, threshold=threshold, chunk=chunk,
+                            progress=progress)
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: the results stored in {out} are kept; run the same command "
+                   "again to resume", err=True)
+        raise SystemExit(130) from None
+    outcome.summary.to_csv(out / "summary.csv", index=False)
+    plot_envelope(outcome.summary, out / "envelope.png", threshold)
+    if outcome.convergence.size:
+        plot_convergence(outcome.convergence, out / "convergence.png")
+    click.echo(f"{outcome.computed} realizations computed, {outcome.already_stored} already "
+               f"stored, {outcome.n_failed} failed; {outcome.wall_s:.1f} s on {outcome.executor}"
+               f" ({outcome.workers} workers)")
+    columns = ["omega", "n", "gamma_mean", "gamma_q05", "gamma_q95", "p_exceed",
+               "p_exceed_low", "p_exceed_high", "gamma_deterministic"]
+    click.echo(outcome.summary[columns].to_string(index=False, float_format="%.3f"))
+    speed = outcome.document["speed_p_exceed"]
+    click.echo(f"speed where P(gamma > {threshold:g}) = 5 %: "
+               + (f"{speed['speed']:.2f} rad/s" if speed["speed"] is not None
+                  else f"none ({speed['note']})"))
+    click.echo(f"wrote {out / 'summary.json'}, {out / 'envelope.png'}")

@@ -1,0 +1,124 @@
+"""Severity realizations with common random numbers, for design studies.
+
+A design study asks the same question at many top speeds (and other design values). Using the
+**same** realization of eta for sample j at every design point (common random numbers) makes
+the differences between points free of sampling noise from eta: the estimated P(gamma > threshold)
+changes with Omega only where the response does. Realization j uses
+``realization_seed(root_seed, 0, j)`` whatever the design point, and results are cached so no
+realization is ever computed twice. Work runs through the sweep executors (local pool or Dask).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from drillid.errors import DesignError
+from drillid.model.params_io import ModelParameters
+from drillid.model.string import StringDescription
+from drillid.sweep.executors import Executor, SerialExecutor
+from drillid.sweep.plan import SweepConfig, Task
+
+logger = logging.getLogger(__name__)
+
+#: Realizations per task sent to an executor.
+TASK_SIZE = 10
+
+
+@dataclass
+class CommonRandomSampler:
+    """Gamma of realization j at any design point, with the same eta for every point.
+
+    Parameters
+    ----------
+    parameters
+        The stochastic bit-rock model (law values and PSD).
+    string
+        The drill string.
+    duration
+        Length of each run [s]; the steady state is its second half.
+    root_seed
+        Root seed of the realizations.
+    executor
+        Where realizations run (default: in this process).
+    psd_scale
+        Multiplies the standard deviation of eta (robustness studies).
+    """
+
+    parameters: ModelParameters
+    string: StringDescription
+    duration: float = 2000.0
+    root_seed: int = 0
+    executor: Executor | None = None
+    psd_scale: float = 1.0
+    _cache: dict[tuple, list[float]] = field(default_factory=dict, repr=False)
+    computed: int = 0
+    failed: int = 0
+
+    def __post_init__(self) -> None:
+        if self.parameters.psd is None:
+            raise DesignError("the parameters have no [psd] table: a risk needs the PSD of eta")
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise DesignError(f"duration must be positive, got {self.duration}")
+        if not (math.isfinite(self.psd_scale) and self.psd_scale > 0):
+            raise DesignError(f"psd_scale must be positive, got {self.psd_scale}")
+        if self.executor is None:
+            self.executor = SerialExecutor()
+        self._specs: dict[tuple, object] = {}
+
+    def _spec(self, changes: Mapping[str, float]):
+        key = tuple(sorted(changes.items()))
+        if key not in self._specs:
+            values = dict(self.parameters.values)
+            values.update(changes)
+            psd = self.parameters.psd
+            if self.psd_scale != 1.0:
+                scaled = {**psd.values, "scale": psd.values.get("scale", 1.0) * self.psd_scale}
+                psd = type(psd).from_values(scaled)
+            config = SweepConfig(string=self.string, law=self.parameters.law, values=values,
+                                 psd=psd, omegas=[1.0], samples=1, duration=self.duration,
+                                 root_seed=self.root_seed)
+            self._specs[key] = config.simulation_spec()
+        return self._specs[key]
+
+    def gammas(self, omega: float, n: int, changes: Mapping[str, float] | None = None
+               ) -> np.ndarray:
+        """Gamma of realizations 0..n-1 at top speed ``omega`` (NaN for a failed run).
+
+        ``changes`` overrides law parameter values (another design variable).
+        """
+        changes = dict(changes or {})
+        key = (round(float(omega), 9), tuple(sorted(changes.items())))
+        have = self._cache.setdefault(key, [])
+        if len(have) < n:
+            spec = self._spec(changes)
+            missing = list(range(len(have), n))
+            tasks = [Task(k, tuple((0, float(omega), j) for j in missing[s:s + TASK_SIZE]))
+                     for k, s in enumerate(range(0, len(missing), TASK_SIZE))]
+            results: dict[int, float] = {}
+            for _, rows in self.executor.map_unordered(spec, tasks):
+                for row in rows:
+                    ok = row["status"] == "ok"
+                    results[row["sample"]] = float(row["gamma"]) if ok else math.nan
+                    if not ok:
+                        self.failed += 1
+                        logger.warning("realization %s at Omega = %g failed: %s", row["seed"],
+                                       omega, row.get("reason", ""))
+            self.computed += len(missing)
+            have.extend(results[j] for j in missing)
+        return np.asarray(have[:n], dtype=float)
+
+    def deterministic_gamma(self, omega: float, changes: Mapping[str, float] | None = None
+                            ) -> float:
+        """Gamma of the deterministic law (eta = 0) at ``omega``."""
+        spec = self._spec(dict(changes or {}))
+        from drillid.sweep.executors import worker_simulator
+
+        outcome = worker_simulator(spec).realization(float(omega), self.duration, None)
+        if not outcome.ok:
+            raise DesignError(f"the deterministic run at Omega = {omega} failed: {outcome.reason}")
+        return float(outcome.gamma)

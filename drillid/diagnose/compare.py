@@ -1,0 +1,313 @@
+"""Compare a calibrated model with measurements, at the law level and at the dynamic level.
+
+Law level (:func:`compare_law`)
+    The model's torque on bit at every measured sample, from the measured speed and the
+    estimated acceleration (plus the channels the law's effects need). The errors are computed
+    on the samples a law may be judged on (slip, away from stick, unflagged: the ``used``
+    column); in stick the torque is set by the string, not by the law. Metrics: RMSE,
+    normalised RMSE (RMSE divided by the RMS measured torque over the same samples) and a
+    cross-validated RMSE (the model's *structure* refitted on contiguous time blocks and
+    scored on the held-out block, see :mod:`drillid.diagnose.crossval`).
+
+Dynamic level (:func:`dynamic_comparison`)
+    A simulation of the calibrated string driven by the measured top speed when the record has
+    one (the ``top_drive`` effect) or by its mean otherwise, compared with the measured bit speed
+    through cycle statistics (period, stick and slip durations, gamma, peak speed) and the bit
+    speed spectra. The simulation is deterministic (no eta): cycle statistics are averages over
+    the record, which eta changes little at the paper's amplitude; the two runs of
+    :func:`top_drive_effect` (constant mean vs measured top speed) use the same law, so their
+    difference is the effect of the drive alone.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from drillid.data.checks import fill_gaps
+from drillid.data.load import Measurements
+from drillid.data.preprocess import stick_threshold
+from drillid.diagnose.crossval import DEFAULT_FOLDS, MIN_GAP_S, block_folds, cross_validate
+from drillid.diagnose.fitting import WeightedLawProblem
+from drillid.errors import ConfigError, DataError
+from drillid.identify.lawfit import PreparedData, prepare_data
+from drillid.model.law import BitRockLaw
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["LawComparison", "compare_law", "dynamic_comparison", "top_drive_effect"]
+
+
+@dataclass
+class LawComparison:
+    """Law-level comparison of one model with one record.
+
+    Attributes
+    ----------
+    predictions
+        One row per sample: ``time_s``, ``bit_speed_rad_s``, ``bit_acceleration_rad_s2``,
+        ``torque_on_bit_Nm`` (measured), ``torque_model_Nm``, ``residual_Nm``, ``phase``
+        (``stick``/``slip``), ``used`` (bool), plus the law's channels.
+    metrics
+        ``rmse_Nm``, ``nrmse``, ``cv_rmse_Nm``, ``cv_fold_rmse_Nm``, ``n_used``,
+        ``mean_torque_Nm``, ``rms_torque_Nm``.
+    law, values
+        The model compared.
+    prepared
+        The record as the law sees it.
+    """
+
+    predictions: pd.DataFrame
+    metrics: dict[str, Any]
+    law: BitRockLaw
+    values: dict[str, float]
+    prepared: PreparedData = field(repr=False)
+
+
+def compare_law(
+    data: Measurements | pd.DataFrame,
+    law: BitRockLaw,
+    values: Mapping[str, float],
+    *,
+    cross_validation: bool = True,
+    n_folds: int = DEFAULT_FOLDS,
+    gap_s: float = MIN_GAP_S,
+    lowpass_hz: float | None = None,
+    acceleration_window_s: float = 0.1,
+    margin_s: float = 0.05,
+    stick_threshold_rad_s: float | None = None,
+    fit_rate_hz: float | None = 25.0,
+) -> LawComparison:
+    """The model's torque at every measured sample, its errors and its cross-validated error.
+
+    Parameters
+    ----------
+    data
+        The record.
+    law, values
+        The model (e.g. ``ModelParameters.law`` and ``.values``).
+    cross_validation
+        Also refit the law's structure on ``n_folds`` contiguous blocks (with ``gap_s``) and
+        report the held-out RMSE. Data-derived constants of effects keep their values from
+        ``values``.
+    lowpass_hz, acceleration_window_s, margin_s, stick_threshold_rad_s
+        Data preparation (:func:`drillid.identify.lawfit.prepare_data`).
+    fit_rate_hz
+        Thinning of the samples used by the cross-validation fits (see
+        :class:`drillid.diagnose.candidates.Diagnosis`); the predictions cover every sample.
+    """
+    missing = [c for c in law.channels
+               if c not in (data.frame if isinstance(data, Measurements) else data).columns]
+    if missing:
+        raise DataError(
+            f"the model {law.label} needs column(s) {', '.join(missing)}, which the data lacks; "
+            "map them with --columns or use a model without those effects"
+        )
+    values = law.parameters.resolve(values)
+    prepared = prepare_data(data, law.channels, lowpass_hz=lowpass_hz,
+                            acceleration_window_s=acceleration_window_s, margin_s=margin_s,
+                            stick_threshold_rad_s=stick_threshold_rad_s)
+    model = law.evaluate(prepared.speed, prepared.acceleration, values, prepared.time,
+                         prepared.channels)
+    residual = prepared.torque - model
+    used = prepared.used
+    if used.sum() < 10:
+        raise DataError(f"only {int(used.sum())} usable slip samples: nothing to compare")
+    predictions = pd.DataFrame({
+        "time_s": prepared.time,
+        "bit_speed_rad_s": prepared.speed,
+        "bit_acceleration_rad_s2": prepared.acceleration,
+        "torque_on_bit_Nm": prepared.torque,
+        "torque_model_Nm": model,
+        "residual_Nm": residual,
+        "phase": np.where(prepared.stick, "stick", "slip"),
+        "used": used,
+        **prepared.channels,
+    })
+    rms_torque = float(np.sqrt(np.mean(prepared.torque[used] ** 2)))
+    rmse = float(np.sqrt(np.mean(residual[used] ** 2)))
+    metrics: dict[str, Any] = {
+        "rmse_Nm": rmse,
+        "nrmse": rmse / rms_torque,
+        "mean_torque_Nm": float(np.mean(prepared.torque[used])),
+        "rms_torque_Nm": rms_torque,
+        "n_used": int(used.sum()),
+        "n_samples": int(used.size),
+        "cv_rmse_Nm": math.nan,
+        "cv_fold_rmse_Nm": [],
+    }
+    if cross_validation:
+        metrics.update(_cross_validated(prepared, law, values, n_folds, gap_s, fit_rate_hz))
+    return LawComparison(predictions, metrics, law, dict(values), prepared)
+
+
+def _cross_validated(prepared: PreparedData, law: BitRockLaw, values: Mapping[str, float],
+                     n_folds: int, gap_s: float, fit_rate_hz: float | None) -> dict[str, Any]:
+    thinned = PreparedData(**{**prepared.__dict__})
+    if fit_rate_hz is not None:
+        step = max(1, int(round(prepared.sample_rate_hz / fit_rate_hz)))
+        keep = np.zeros(prepared.used.size, dtype=bool)
+        keep[::step] = True
+        thinned.used = prepared.used & keep
+    fixed = {"b1": float(values["b1"])}
+    for effect in law.effects:
+        for name in effect.fixed_prefixed():
+            fixed[name] = float(values[name])
+    problem = WeightedLawProblem(law, thinned, fixed, scale_values=values)
+    span = (float(prepared.time[0]), float(prepared.time[-1]))
+    folds = block_folds(thinned.time[thinned.used], n_folds, gap_s, span=span)
+    score = cross_validate(problem, folds, [dict(values)])
+    return {"cv_rmse_Nm": score.cv_rmse_Nm, "cv_fold_rmse_Nm": score.fold_rmse_Nm.tolist(),
+            "refit_rmse_Nm": score.fit_rmse_Nm, "refit_values": score.full.values,
+            "cv_n_folds": n_folds, "cv_gap_s": gap_s}
+
+
+# ---------------------------------------------------------------------------------- dynamic
+def _cycle_statistics(metrics) -> dict[str, float]:
+    def mean(values):
+        return float(np.mean(values)) if len(values) else math.nan
+
+    return {
+        "period_s": float(metrics.period_s) if metrics.period_s else mean(
+            metrics.cycle_periods_s),
+        "stick_s": mean(metrics.stick_durations_s),
+        "slip_s": mean(metrics.slip_durations_s),
+        "gamma": float(metrics.gamma),
+        "peak_speed_rad_s": mean(metrics.peak_speeds_rad_s),
+        "min_speed_rad_s": float(metrics.speed_min),
+    }
+
+
+def _spectrum(speed: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
+    from scipy.signal import welch
+
+    segment = int(min(speed.size, round(64.0 * rate)))
+    frequency, density = welch(speed - speed.mean(), fs=rate, nperseg=segment)
+    return frequency, density
+
+
+def dynamic_comparison(
+    data: Measurements | pd.DataFrame,
+    law: BitRockLaw,
+    values: Mapping[str, float],
+    string: Any,
+    *,
+    drive: str = "auto",
+    warmup_s: float = 100.0,
+    simulator: Any | None = None,
+) -> dict[str, Any]:
+    """Simulate the string for the record's duration and compare cycle statistics and spectra.
+
+    Parameters
+    ----------
+    data
+        The record (``time_s``, ``bit_speed_rad_s``; ``top_speed_rad_s`` to drive the string).
+    law, values
+        The calibrated law.
+    string
+        A :class:`~drillid.model.string.StringDescription` of the string that made the record.
+    drive
+        ``"measured"`` (the measured top speed drives the string), ``"constant"`` (its mean, or
+        a constant ``omega`` read from the mean top speed) or ``"auto"`` (measured when the
+        record has a top-speed channel).
+    warmup_s
+        Simulated time before the record starts, at the first measured top speed.
+    """
+    from drillid.simulate.metrics import analyse
+    from drillid.simulate.runner import Simulator
+
+    frame = data.frame if isinstance(data, Measurements) else data
+    if "top_speed_rad_s" not in frame.columns:
+        raise DataError(
+            "the dynamic comparison needs the top-drive speed (column top_speed_rad_s) to set "
+            "the operating point; map it with --columns"
+        )
+    if drive not in ("auto", "measured", "constant"):
+        raise ConfigError(f"drive must be 'auto', 'measured' or 'constant', got {drive!r}")
+    drive = "measured" if drive == "auto" else drive
+    time = frame["time_s"].to_numpy(dtype=float)
+    rate = 1.0 / float(np.median(np.diff(time)))
+    valid = (data.valid_for("top_speed_rad_s") if isinstance(data, Measurements)
+             else np.isfinite(frame["top_speed_rad_s"].to_numpy(dtype=float)))
+    top = fill_gaps(frame["top_speed_rad_s"].to_numpy(dtype=float), valid)
+    speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
+    omega = float(np.mean(top))
+    duration = float(time[-1] - time[0])
+    dt = 1.0 / rate
+    channels = None
+    if law.channels:
+        channels = {}
+        for name in law.channels:
+            signal = frame[name].to_numpy(dtype=float)
+            warm = np.full(int(round(warmup_s * rate)), signal[0])
+            channels[name] = np.concatenate([warm, signal])
+    simulator = simulator if simulator is not None else Simulator(string, law, output_dt=dt)
+    top_input = None
+    if drive == "measured":
+        warm = np.full(int(round(warmup_s * rate)), top[0])
+        top_input = np.concatenate([warm, top])
+    result = simulator.run(omega, warmup_s + duration, dict(values), top_speed=top_input,
+                           channels=channels, input_dt=dt)
+    keep = result.time >= warmup_s - 1e-9
+    sim_time = result.time[keep] - warmup_s
+    sim_speed = result.bit_speed[keep]
+    # The measured speed carries sensor noise around zero in stick: the stick threshold is the
+    # record's own (five noise levels), for both series so they are judged alike.
+    threshold = max(float(stick_threshold(speed)), 0.05)
+    measured_metrics = analyse(time - time[0], speed, omega, steady_from=0.0,
+                               stick_threshold=threshold)
+    simulated_metrics = analyse(sim_time, sim_speed, omega, steady_from=0.0,
+                                stick_threshold=threshold)
+    measured = _cycle_statistics(measured_metrics)
+    simulated = _cycle_statistics(simulated_metrics)
+    errors = {}
+    for key in measured:
+        if math.isfinite(measured[key]) and math.isfinite(simulated[key]) and measured[key]:
+            errors[key] = (simulated[key] - measured[key]) / abs(measured[key])
+        else:
+            errors[key] = math.nan
+    finite = [abs(v) for k, v in errors.items() if math.isfinite(v) and k != "min_speed_rad_s"]
+    f_measured, p_measured = _spectrum(speed, rate)
+    f_simulated, p_simulated = _spectrum(sim_speed, 1.0 / float(np.median(np.diff(sim_time))))
+    return {
+        "drive": drive,
+        "omega_rad_s": omega,
+        "top_speed_std_rad_s": float(np.std(top)),
+        "measured": measured,
+        "simulated": simulated,
+        "relative_errors": errors,
+        "mean_abs_relative_error": float(np.mean(finite)) if finite else math.nan,
+        "spectra": {"measured": (f_measured, p_measured),
+                    "simulated": (f_simulated, p_simulated)},
+        "simulated_series": (sim_time, sim_speed),
+    }
+
+
+def top_drive_effect(data: Measurements | pd.DataFrame, law: BitRockLaw,
+                     values: Mapping[str, float], string: Any) -> dict[str, Any]:
+    """Score the dynamic ``top_drive`` effect: cycle statistics with a constant vs measured drive.
+
+    Returns the two comparisons and ``improvement`` = 1 - error(measured) / error(constant) of
+    the mean absolute relative error of the cycle statistics. This is a dynamic-level score, not
+    a cross-validated law-level one; the diagnosis reports it separately.
+    """
+    from drillid.simulate.runner import Simulator
+
+    frame = data.frame if isinstance(data, Measurements) else data
+    rate = 1.0 / float(np.median(np.diff(frame["time_s"].to_numpy(dtype=float))))
+    simulator = Simulator(string, law, output_dt=1.0 / rate)
+    constant = dynamic_comparison(data, law, values, string, drive="constant",
+                                  simulator=simulator)
+    measured = dynamic_comparison(data, law, values, string, drive="measured",
+                                  simulator=simulator)
+    before, after = constant["mean_abs_relative_error"], measured["mean_abs_relative_error"]
+    improvement = 1.0 - after / before if before and math.isfinite(before) else math.nan
+    return {"constant": constant, "measured": measured, "improvement": improvement,
+            "relative_top_speed_variation": constant["top_speed_std_rad_s"]
+            / constant["omega_rad_s"]}

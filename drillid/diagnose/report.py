@@ -1,0 +1,106 @@
+"""Markdown reports of ``drillid compare`` and ``drillid diagnose`` (with figures)."""
+
+from __future__ import annotations
+
+import logging
+import math
+from typing import Any
+
+from drillid.model.effects import get_effect
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["add_command", "compare_markdown", "diagnosis_markdown", "steps_markdown"]
+
+
+def add_command(data: str, effects: list[str], verdict: str) -> str:
+    """The exact command that recalibrates the model with ``verdict`` added."""
+    listed = ",".join([e for e in effects if e != "hysteresis"] + [verdict])
+    law = "paper" if "hysteresis" in effects else "base"
+    return f"drillid calibrate {data} --law {law} --effects {listed} --out calibrated.toml"
+
+
+def _number(value: Any, digits: int = 4) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    return f"{value:.{digits}g}"
+
+
+def compare_markdown(metrics: dict[str, Any], sentences: list[str], label: str,
+                     figures: list[str], dynamic: dict[str, Any] | None = None) -> str:
+    lines = [f"# Model vs measurements: {label}", "",
+             "| metric | value |", "|---|---|",
+             f"| RMSE (slip samples) | {_number(metrics['rmse_Nm'])} N m |",
+             f"| normalised RMSE | {_number(metrics['nrmse'])} |",
+             f"| cross-validated RMSE ({metrics.get('cv_n_folds', '-')} blocks) | "
+             f"{_number(metrics['cv_rmse_Nm'])} N m |",
+             f"| samples judged | {metrics['n_used']} of {metrics['n_samples']} |", "",
+             "## Where it fails", ""]
+    lines += [f"- {s}" for s in sentences]
+    if dynamic is not None:
+        lines += ["", f"## Dynamic level (string driven by the {dynamic['drive']} top speed)", "",
+                  "| statistic | measured | simulated |", "|---|---|---|"]
+        for key, value in dynamic["measured"].items():
+            lines.append(f"| {key} | {_number(value)} | {_number(dynamic['simulated'][key])} |")
+    lines += ["", "## Figures", ""] + [f"![]({f})" for f in figures]
+    return "\n".join(lines) + "\n"
+
+
+def diagnosis_markdown(result: dict[str, Any], data: str, figures: list[str]) -> str:
+    """Report of one diagnosis: table of candidates, the verdict's physics and its command."""
+    model = result["model"]
+    base = result["baseline"]
+    cv = result["cross_validation"]
+    lines = [f"# Diagnosis of {model['law']} on {data}", "",
+             f"Baseline: cross-validated RMSE {_number(base['cv_rmse_Nm'])} N m (in-sample "
+             f"{_number(base['fit_rmse_Nm'])} N m), {cv['n_folds']} contiguous blocks with a "
+             f"{cv['gap_s']:.3g}-s gap, {cv['n_samples_used']} samples fitted.", "",
+             f"Significance rule: the effect removes more than {cv['threshold']:.0%} of the "
+             f"cross-validated mean-square error and improves at least {cv['folds_required']} of "
+             f"{cv['n_folds']} folds; it must also be identifiable.", "",
+             "| effect | CV RMSE [N m] | improvement | folds improved | significant | "
+             "identifiable |", "|---|---|---|---|---|---|"]
+    for c in result["candidates"]:
+        lines.append(f"| {c['effect']} | {_number(c['cv_rmse_Nm'])} | "
+                     f"{c['improvement']:+.1%} | {c['folds_improved']}/{c['n_folds']} | "
+                     f"{'yes' if c['significant'] else 'no'} | "
+                     f"{'yes' if c['identifiable'] else 'no'} |")
+    lines += [""]
+    verdict = result["verdict"]
+    if verdict is None:
+        lines += ["**Verdict: none.** No effect of the library is both significant and "
+                  "identifiable on these data; the model's remaining error is what eta and the "
+                  "noise explain, or an effect the library lacks.", ""]
+    else:
+        effect = get_effect(verdict)
+        winner = next(c for c in result["candidates"] if c["effect"] == verdict)
+        doc = (type(effect).__module__ and __import__(type(effect).__module__,
+                                                      fromlist=["x"]).__doc__) or ""
+        physics = doc.split("Physics\n-------\n", 1)[-1].split("\n\n")[0] if doc else ""
+        lines += [f"**Verdict: {verdict}** - {effect.summary}.", "",
+                  physics.strip(), "",
+                  "Fitted: " + ", ".join(f"{k} = {_number(v)}"
+                                        for k, v in winner["parameters"].items()) + ".", "",
+                  "Add it:", "", "```bash", add_command(data, model["effects"], verdict), "```",
+                  ""]
+    lines += ["## Every candidate", ""]
+    lines += [f"- **{c['effect']}**: {c['explanation']}" for c in result["candidates"]]
+    if result.get("not_scored"):
+        lines += ["", "Not scored:", ""]
+        lines += [f"- {k}: {v}" for k, v in result["not_scored"].items()]
+    lines += ["", "## Figures", ""] + [f"![]({f})" for f in figures]
+    return "\n".join(lines) + "\n"
+
+
+def steps_markdown(auto: dict[str, Any], figure: str | None = None) -> str:
+    """Table of an --auto run: each model version with its CV error and fold spread."""
+    lines = ["| step | model | CV RMSE [N m] | fold min-max [N m] | in-sample [N m] | adds |",
+             "|---|---|---|---|---|---|"]
+    for index, step in enumerate(auto["steps"]):
+        folds = step["fold_rmse_Nm"]
+        lines.append(f"| {index} | {step['model']} | {_number(step['cv_rmse_Nm'])} | "
+                     f"{_number(min(folds))}-{_number(max(folds))} | "
+                     f"{_number(step['fit_rmse_Nm'])} | {step['adds'] or '-'} |")
+    if figure:
+        lines += ["", f"![error by model version]({figure})"]
+    return "\n".join(lines) + "\n"
