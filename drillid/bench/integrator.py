@@ -93,7 +93,7 @@ def run(quick: bool = False) -> dict:
         for quantity in ("gamma", "period"):
             error = entry[f"{quantity}_error"]
             rows.append({"metric": f"{name} {quantity} vs reference", "value": 100 * error,
-                         "unit": "%", "target": f"|.| <= {100 * TARGET_ACCURACY}",
+                         "unit": "%", "target": f"abs <= {100 * TARGET_ACCURACY}",
                          "ok": abs(error) <= TARGET_ACCURACY})
     rows += [
         {"metric": "compile, cold", "value": cold, "unit": "s", "target": "", "ok": True},

@@ -74,7 +74,8 @@ def format_markdown(results: dict, names: list[str]) -> str:
         for row in result["rows"]:
             value = row["value"]
             text = f"{value:.4g}" if isinstance(value, int | float) else str(value)
-            lines.append(f"| {row['metric']} | {text} | {row['unit']} | {row['target']} | "
-                         f"{'yes' if row['ok'] else 'no'} |")
+            cells = [row["metric"], text, row["unit"], row["target"],
+                     "yes" if row["ok"] else "no"]
+            lines.append("| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |")
         lines.append("")
     return "\n".join(lines)

@@ -35,6 +35,7 @@ import scipy.stats
 
 from drillid.design.sampler import CommonRandomSampler
 from drillid.errors import DesignError
+from drillid.sweep.stats import wilson_interval
 
 logger = logging.getLogger(__name__)
 
@@ -42,17 +43,13 @@ SAFE, UNSAFE, UNDECIDED = "safe", "unsafe", "undecided"
 
 
 def one_sided_bounds(exceedances: int, trials: int, confidence: float) -> tuple[float, float]:
-    """One-sided Wilson bounds: P >= low and P <= high, each at ``confidence``."""
+    """One-sided Wilson bounds: P >= low and P <= high, each at ``confidence``.
+
+    Each is one end of the two-sided Wilson interval at level ``2 confidence - 1``.
+    """
     if trials <= 0:
         return 0.0, 1.0
-    z = float(scipy.stats.norm.ppf(confidence))
-    p = exceedances / trials
-    denominator = 1 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / denominator
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / denominator
-    low = 0.0 if exceedances == 0 else max(0.0, centre - half)
-    high = 1.0 if exceedances == trials else min(1.0, centre + half)
-    return low, high
+    return wilson_interval(exceedances, trials, 2.0 * confidence - 1.0)
 
 
 @dataclass

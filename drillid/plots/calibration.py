@@ -16,6 +16,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from drillid.plots import save_figure  # noqa: E402
+
 if TYPE_CHECKING:
     from drillid.identify.lawfit import LawFit
     from drillid.identify.psdfit import PSDFit
@@ -32,14 +34,7 @@ def _thin(count: int) -> slice:
     return slice(None, None, max(1, count // MAX_POINTS))
 
 
-def _save(figure: plt.Figure, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    logger.info("wrote %s", path)
-    return path
+
 
 
 def plot_torque_speed(fit: LawFit, path: str | Path, title: str = "") -> Path:
@@ -71,7 +66,7 @@ def plot_torque_speed(fit: LawFit, path: str | Path, title: str = "") -> Path:
     axis.set_title(title or f"law fit ({fit.law_.label}), rmse {fit.fit_rmse_Nm_:.3g} N m")
     axis.legend(markerscale=4, fontsize=8)
     axis.grid(alpha=0.3)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def plot_residuals(fit: LawFit, path: str | Path) -> Path:
@@ -99,7 +94,7 @@ def plot_residuals(fit: LawFit, path: str | Path) -> Path:
     right.set_ylabel("measured - law [N m]")
     right.grid(alpha=0.3)
     figure.suptitle(f"residuals: rmse {fit.fit_rmse_Nm_:.3g} N m over {residual.size} points")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def plot_psd_fit(psd_fit: PSDFit, path: str | Path) -> Path:
@@ -117,7 +112,7 @@ def plot_psd_fit(psd_fit: PSDFit, path: str | Path) -> Path:
     axis.set_ylabel("PSD of eta [1/Hz]")
     axis.legend()
     axis.grid(alpha=0.3, which="both")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def write_calibration_figures(fit: LawFit, folder: str | Path,

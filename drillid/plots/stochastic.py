@@ -19,6 +19,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from scipy import stats as scipy_stats  # noqa: E402
 
+from drillid.plots import save_figure  # noqa: E402
 from drillid.simulate.runner import SimulationResult  # noqa: E402
 from drillid.simulate.stochastic import StickSlipStatistics  # noqa: E402
 
@@ -34,14 +35,7 @@ __all__ = [
 ]
 
 
-def _save(figure: plt.Figure, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    logger.info("wrote %s", path)
-    return path
+
 
 
 def plot_eta_realizations(times: np.ndarray, etas: np.ndarray, path: str | Path,
@@ -57,7 +51,7 @@ def plot_eta_realizations(times: np.ndarray, etas: np.ndarray, path: str | Path,
         axis.set_title(f"{label}: std {np.std(eta):.4f}", fontsize=9)
         axis.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def plot_torque_speed(result: SimulationResult, path: str | Path,
@@ -79,7 +73,7 @@ def plot_torque_speed(result: SimulationResult, path: str | Path,
     axes[1].set_xlabel("time [s]")
     axes[1].set_ylabel("bit speed [rad/s]")
     axes[1].grid(alpha=0.3)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def plot_steady_state(deterministic: SimulationResult, stochastic: SimulationResult,
@@ -95,7 +89,7 @@ def plot_steady_state(deterministic: SimulationResult, stochastic: SimulationRes
         axis.set_title(f"{label} law, Omega = {result.omega:g} rad/s", fontsize=9)
         axis.grid(alpha=0.3)
     axes[1].set_xlabel("time [s]")
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def _density(axis: plt.Axes, values: np.ndarray, marks: Sequence[float], name: str) -> None:
@@ -129,7 +123,7 @@ def plot_stick_slip_densities(statistics: StickSlipStatistics, path: str | Path)
     figure.suptitle(
         f"Omega = {statistics.omega:g} rad/s: {statistics.n_cycles} cycles from "
         f"{statistics.n_realizations} realizations", fontsize=9)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def plot_convergence(convergence: np.ndarray, path: str | Path) -> Path:
@@ -144,7 +138,7 @@ def plot_convergence(convergence: np.ndarray, path: str | Path) -> Path:
     axis.set_xlabel("number of samples ns")
     axis.set_ylabel("CV(ns) [rad/s]")
     axis.grid(alpha=0.3)
-    return _save(figure, path)
+    return save_figure(figure, path)
 
 
 def plot_envelope(summary: pd.DataFrame, path: str | Path, threshold: float = 0.5,
@@ -179,4 +173,4 @@ def plot_envelope(summary: pd.DataFrame, path: str | Path, threshold: float = 0.
     axis.set_ylabel("probability")
     axis.legend(fontsize=8)
     axis.grid(alpha=0.3)
-    return _save(figure, path)
+    return save_figure(figure, path)
