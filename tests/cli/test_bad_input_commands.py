@@ -1,0 +1,34 @@
+"""Every command that takes files or settings refuses bad ones with a clear message."""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+
+from drillid.cli.main import cli
+
+
+@pytest.mark.parametrize(
+    ("arguments", "message"),
+    [
+        (["validate", "--params", "missing.toml", "--quick"], "parameter file not found"),
+        (["validate", "--string", "missing.toml", "--quick"], "not found"),
+        (["design-report", "--params", "missing.toml", "--quick", "--workers", "1"],
+         "parameter file not found"),
+        (["robust-design", "--omega-range", "9:4"], "empty or reversed"),
+        (["robust-design", "--grid", "6by4"], "--grid must look like 6x4"),
+        (["robust-design", "--risk", "2", "--workers", "1", "--duration", "10"],
+         "risk must lie strictly between 0 and 1"),
+        (["robust-design", "--params", "missing.toml", "--workers", "1"],
+         "parameter file not found"),
+        (["stochastic", "--omega", "12.6", "--params", "missing.toml", "--out", "x"],
+         "missing.toml"),
+        (["demo", "--record", "missing.toml", "--duration", "5"], "missing.toml"),
+    ],
+)
+def test_bad_input_is_a_clear_error(arguments, message, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(cli, arguments)
+    assert result.exit_code == 2, result.output
+    assert message in result.output
+    assert "Traceback" not in result.output
