@@ -3,12 +3,13 @@
 Why not :class:`drillid.identify.lawfit.LawFit` directly
 --------------------------------------------------------
 Cross-validation fits the same law many times on the same record with different samples held
-out. Here the NLP is built once per law over *all* usable samples and a fold is a weight vector
-(zero on the held-out block and its gaps), so the Ipopt solver, its compiled derivatives and the
-data table are shared by the full fit and every fold: a fold costs Ipopt iterations only. The
-formulation follows LawFit's (normalised unknowns, torque in RMS units, exact Hessian from one
-SX sample mapped over the record, ``b5 - b4 >= 1e-3``, ``b1`` fixed at its default because slip
-samples do not determine it). LawFit builds a new NLP per fit, which is right for one
+out. Here the NLP (:class:`drillid.identify.problem.LawProblem`, the one LawFit solves too) is
+built once per law over *all* usable samples and a fold is a weight vector (zero on the
+held-out block and its gaps), so the Ipopt solver, its compiled derivatives and the data table
+are shared by the full fit and every fold: a fold costs Ipopt iterations only. The diagnosis
+uses the exact Hessian with a JIT-compiled per-sample loss (many solves share it), a
+warm-start solver for folds and continuations, and holds ``b1`` at its default because slip
+samples do not determine it. LawFit builds a new problem per fit, which is right for one
 calibration but would make a cross-validated diagnosis several times slower.
 
 Data-derived constants of effects (``Effect.fixed``, e.g. the median WOB) are set by
@@ -23,35 +24,16 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from drillid.errors import DataError, FitError
 from drillid.identify.lawfit import PreparedData
+from drillid.identify.problem import WARM_START_OPTIONS, LawProblem, LawSamples
 from drillid.model.law import BitRockLaw
-from drillid.simulate.compiler import cache_dir, find_compiler
 
 logger = logging.getLogger(__name__)
 
 __all__ = ["FitOutcome", "WeightedLawProblem", "default_fixed", "guess_values"]
-
-#: Smallest gap kept between b4 and b5 (Eq. 11 asks 0 < b4 < b5).
-EXPONENT_GAP = 1e-3
-SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-def jit_options() -> dict:
-    """Options that JIT-compile the per-sample loss with the system C compiler.
-
-    CasADi writes the generated files to a folder beside the kernel cache, never to the working
-    directory, and removes them itself when the function is freed; without a compiler the loss
-    runs in CasADi's virtual machine (slower, same numbers).
-    """
-    if find_compiler() is None:
-        logger.warning("no C compiler found: the diagnosis fits run without JIT (slower)")
-        return {}
-    folder = cache_dir().parent / "jit"
-    folder.mkdir(parents=True, exist_ok=True)
-    return {"jit": True, "compiler": "shell",
-            "jit_options": {"flags": ["-O2"], "verbose": False, "directory": str(folder)}}
 
 
 @dataclass
@@ -133,6 +115,11 @@ def guess_values(law: BitRockLaw, prepared: PreparedData, fixed: Mapping[str, fl
 class WeightedLawProblem:
     """A least-squares law fit over the usable samples of a record, reusable with weights.
 
+    A thin layer over :class:`drillid.identify.problem.LawProblem` (exact Hessian, JIT-compiled
+    per-sample loss, the "guarded" scaling rule) that adds the diagnosis's solve policy: a cold
+    and a warm-start solve from every start, a continuation when none converges, and never a
+    result worse than its start.
+
     Parameters
     ----------
     law
@@ -157,132 +144,43 @@ class WeightedLawProblem:
         self.max_iter = int(max_iter)
         self.tol = float(tol)
         self.fold_max_iter = int(fold_max_iter)
-        self.fixed = {k: float(v) for k, v in fixed.items()}
-        names = law.parameters.names
-        unknown = sorted(set(self.fixed) - set(names))
-        if unknown:
-            raise FitError(f"fixed names {unknown} are not parameters of {law.label}")
-        self.names = names
-        self.free = [i for i, n in enumerate(names) if n not in self.fixed]
-        if not self.free:
-            raise FitError("every parameter is fixed: nothing to fit")
+        n_free = sum(1 for name in law.parameters.names if name not in fixed)
         used = prepared.used
         self.positions = np.flatnonzero(used)
         n = self.positions.size
-        if n <= 4 * len(self.free):
+        if n_free and n <= 4 * n_free:
             raise DataError(
-                f"only {n} usable slip samples for {len(self.free)} parameters; use a longer "
+                f"only {n} usable slip samples for {n_free} parameters; use a longer "
                 "record or check the stick threshold and masks"
             )
-        self.n = n
-        torque = prepared.torque[used]
-        self.torque_scale = float(np.sqrt(np.mean(torque**2)))
-        if not self.torque_scale > 0:
-            raise DataError("the measured torque is zero at every usable sample")
-        defaults = law.parameters.defaults()
-        scale_values = {**defaults, **(scale_values or {})}
-        scales = []
-        for i in self.free:
-            name = names[i]
-            magnitude = abs(float(scale_values[name]))
-            if law.parameters[name].unit == "N m":
-                magnitude = magnitude if magnitude > 0 else 0.1 * self.torque_scale
-                magnitude = max(magnitude, 1e-3 * self.torque_scale)
-            elif magnitude == 0:
-                magnitude = max(abs(law.parameters[name].upper - law.parameters[name].lower)
-                                if math.isfinite(law.parameters[name].upper
-                                                 - law.parameters[name].lower) else 1.0,
-                                1e-12) * 0.1
-            scales.append(magnitude)
-        self.scales = np.array(scales)
-        self.lower = np.array([law.parameters[names[i]].lower for i in self.free]) / self.scales
-        self.upper = np.array([law.parameters[names[i]].upper for i in self.free]) / self.scales
-        channels = (np.vstack([prepared.channels[c][used] for c in law.channels])
-                    if law.channels else np.zeros((0, n)))
-        self._table = np.vstack([prepared.speed[used][None, :],
-                                 prepared.acceleration[used][None, :],
-                                 prepared.time[used][None, :], channels,
-                                 (torque / self.torque_scale)[None, :]])
-        self._build()
-
-    # ------------------------------------------------------------------ NLP
-    def _build(self) -> None:
-        law, n = self.law, self.n
-        n_channels = len(law.channels)
-        z1 = ca.SX.sym("z", len(self.free))
-        w, a, t, channels, _ = law.symbols()
-        torque, weight = ca.SX.sym("T"), ca.SX.sym("weight")
-        p1 = self._parameters_of(z1)
-        model1 = law.expression(w, a, t, channels, p1) / self.torque_scale
-        residual1 = torque - model1
-        loss1 = 0.5 * weight * residual1**2
-        inputs1 = [z1, w, a, t, channels, torque, weight]
-        # One SX sample with exact gradient and Hessian, mapped with the unknowns shared and the
-        # outputs summed: a compiled-graph loop, far cheaper than differentiating a mapped MX.
-        sample = ca.Function("sample", inputs1, [loss1, ca.gradient(loss1, z1),
-                                                 ca.hessian(loss1, z1)[0]], jit_options())
-        per_sample = ca.Function("per_sample", inputs1[:-1],
-                                 [model1, ca.jacobian(model1, z1)])
-        summed = sample.map(n, [True] + [False] * 6, [True, True, True])
-        each = per_sample.map(n, [True] + [False] * 5, [False, False])
-        z = ca.MX.sym("z", len(self.free))
-        weights = ca.MX.sym("weights", 1, n)
-        table = ca.DM(self._table)
-        chan = table[3:3 + n_channels, :] if n_channels else ca.DM(0, n)
-        args = [z, table[0, :], table[1, :], table[2, :], chan, table[3 + n_channels, :]]
-        loss, gradient, hessian = summed(*args, weights)
-        model, jacobian = each(*args)
-        p = self._parameters_of(z)
-        constraints = []
-        if "b4" in self.names and "b5" in self.names:
-            constraints.append(p[self.names.index("b5")] - p[self.names.index("b4")])
-        g = ca.vertcat(*constraints) if constraints else ca.MX(0, 1)
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", g.numel())
-        hess_lag = ca.Function("hess_lag", [z, weights, lam_f, lam_g],
-                               [ca.triu(lam_f * hessian)],
-                               ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-        grad_f = ca.Function("grad_f", [z, weights], [loss, gradient], ["x", "p"],
-                             ["f", "grad_f_x"])
-        options = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                   "ipopt.max_iter": self.max_iter, "ipopt.tol": self.tol,
-                   "ipopt.acceptable_tol": 1e-6, "ipopt.acceptable_iter": 5,
-                   "hess_lag": hess_lag, "grad_f": grad_f}
-        nlp = {"x": z, "p": weights, "f": loss, "g": g}
-        self._solver = ca.nlpsol("diagnose_fit", "ipopt", nlp, options)
+        samples = LawSamples(prepared.speed[used], prepared.acceleration[used],
+                             prepared.time[used], prepared.torque[used],
+                             {c: prepared.channels[c][used] for c in law.channels})
+        self.core = LawProblem(
+            law, samples, fixed, scale_values=scale_values, scaling="guarded", hessian="exact",
+            jit=True, name="diagnose_fit",
+            ipopt_options={"max_iter": self.max_iter, "tol": self.tol, "acceptable_tol": 1e-6,
+                           "acceptable_iter": 5},
+        )
         # Fold fits start at the full fit's optimum, a few Ipopt iterations away from theirs;
-        # a separate solver with a tighter iteration cap bounds the cost of flat ridges.
-        # Ipopt's defaults (barrier mu_init = 0.1, start pushed 1e-2 into the box) throw a warm
-        # start away: the first barrier steps pull the unknowns towards the middle of their
-        # bounds, and with the iteration cap the fold fit ended far *worse* than its start
-        # (measured: train RMSE 242 -> 415 N m for stiction on 200 s of the synthetic record).
-        # A small initial barrier and bound push keep the warm start where it is.
-        self._fold_solver = ca.nlpsol("diagnose_fold_fit", "ipopt", nlp, {
-            **options, "ipopt.max_iter": self.fold_max_iter, "ipopt.mu_init": 1e-6,
-            "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8})
-        self._loss = ca.Function("loss", [z, weights], [loss])
-        self._n_constraints = len(constraints)
-        self._model = ca.Function("model", [z], [model.T])
-        # Mapped outputs are concatenated horizontally: (1, n * n_free) -> (n, n_free).
-        self._jacobian = ca.Function("jacobian", [z],
-                                     [ca.reshape(jacobian, len(self.free), n).T])
-
-    def _parameters_of(self, z):
-        selection = np.zeros((len(self.names), len(self.free)))
-        for j, index in enumerate(self.free):
-            selection[index, j] = self.scales[j]
-        base = np.array([self.fixed.get(name, 0.0) for name in self.names])
-        return ca.DM(base) + ca.mtimes(ca.DM(selection), z)
+        # a tighter iteration cap bounds the cost of flat ridges, and the warm-start options
+        # keep the start where it is.
+        self._fold_options = {**WARM_START_OPTIONS, "max_iter": self.fold_max_iter}
+        core = self.core
+        self.n = core.n
+        self.names = core.names
+        self.fixed = core.fixed
+        self.free = core.free
+        self.torque_scale = core.torque_scale
+        self.scales = core.scales
+        self.lower = core.lower
+        self.upper = core.upper
 
     def z_of(self, values: Mapping[str, float]) -> np.ndarray:
-        z = np.array([float(values[self.names[i]]) for i in self.free]) / self.scales
-        return np.clip(z, self.lower, self.upper)
+        return self.core.z_of(values)
 
     def values_of(self, z: np.ndarray) -> dict[str, float]:
-        values = dict(self.fixed)
-        for j, i in enumerate(self.free):
-            values[self.names[i]] = float(z[j] * self.scales[j])
-        return {name: values[name] for name in self.names}
+        return self.core.values_of(z)
 
     # ------------------------------------------------------------------ use
     def solve(self, starts: Sequence[Mapping[str, float] | np.ndarray],
@@ -292,26 +190,20 @@ class WeightedLawProblem:
         ``weights`` (one per usable sample, >= 0) select a fold; None uses every sample.
         ``fold`` uses the iteration cap of warm-started fold fits.
         """
-        solver = self._fold_solver if fold else self._solver
-        weights = np.ones(self.n) if weights is None else np.asarray(weights, dtype=float)
-        if weights.shape != (self.n,) or weights.sum() <= 0:
-            raise FitError(f"weights must have shape ({self.n},) and a positive sum")
-        p = (weights / weights.sum())[None, :]
-        g_bounds = ([EXPONENT_GAP], [math.inf]) if self._n_constraints else ([], [])
+        options = self._fold_options if fold else {}
+        # Checked once here so that a bad weight vector fails before any solve.
+        self.core.normalised_weights(weights)
         outcomes = []
         for start in starts:
             z0 = np.clip(np.asarray(start, dtype=float) if isinstance(start, np.ndarray)
                          else self.z_of(start), self.lower, self.upper)
-            result = solver(x0=z0, p=p, lbx=self.lower, ubx=self.upper,
-                                  lbg=g_bounds[0], ubg=g_bounds[1])
-            status = str(solver.stats().get("return_status", "unknown"))
-            z = np.asarray(result["x"]).ravel()
-            objective = float(result["f"])
-            converged = status in SUCCESS and math.isfinite(objective)
+            solution = self.core.solve(z0, weights, options=options)
+            z, objective, status = solution.z, solution.objective, solution.status
+            converged = solution.success
             if not converged:
                 # A fit stopped early (iteration cap, restoration failure) returns Ipopt's last
                 # iterate, which can be worse than where it started; a fit never should be.
-                start_objective = float(self._loss(z0, p))
+                start_objective = self.core.objective(z0, weights)
                 if math.isfinite(start_objective) and not start_objective >= objective:
                     z, objective = z0, start_objective
                     status = f"{status} (start kept: better than the last iterate)"
@@ -353,15 +245,15 @@ class WeightedLawProblem:
 
     def predict(self, z: np.ndarray) -> np.ndarray:
         """Model torque [N m] at every usable sample for normalised unknowns ``z``."""
-        return np.asarray(self._model(z)).ravel() * self.torque_scale
+        return self.core.model(z) * self.torque_scale
 
     def jacobian(self, z: np.ndarray) -> np.ndarray:
         """d(model / RMS torque) / dz at every usable sample, shape (n, n_free)."""
-        return np.asarray(self._jacobian(z))
+        return self.core.jacobian(z)
 
     @property
     def free_names(self) -> list[str]:
-        return [self.names[i] for i in self.free]
+        return self.core.free_names
 
     @property
     def measured(self) -> np.ndarray:

@@ -16,15 +16,16 @@ phase-averaged cycle (:func:`drillid.data.mean_cycle`), the paper's "mean field 
 
 Formulation
 -----------
-One CasADi NLP per fit: the law's ``Function`` is mapped over all samples
-(``law.function.map(n)`` with the parameter input shared), and the samples, torques and weights
-are *parameters* of the NLP, so 30 000 samples cost Ipopt iterations in compiled-graph
-evaluation, not Python loops, and the same solver serves every start and every bootstrap
+One NLP per fit, :class:`drillid.identify.problem.LawProblem` (shared with the diagnosis): one
+sample's squared residual with its derivatives, mapped over all samples with the unknowns
+shared, so 30 000 samples cost Ipopt iterations in compiled-graph evaluation, not Python loops;
+the weights are the NLP's parameter, so the same solver serves every start and every bootstrap
 replicate. Parameters are optimised in normalised units ``z = p / s`` with ``s`` the magnitude
-of the starting value (``b0`` is thus relative to the torque level), the objective is the mean
-squared residual divided by the mean squared torque, and ``0 < b4 < b5`` is a constraint
-``b5 - b4 >= 1e-3``. Several deterministic starts (the data-driven :meth:`LawFit.guess` and
-log-normal perturbations of it with a fixed seed) are solved; the lowest objective wins.
+of the starting value, the objective is the mean squared residual divided by the mean squared
+torque, and ``0 < b4 < b5`` is a constraint ``b5 - b4 >= 1e-3``. The Hessian is Gauss-Newton
+by default, with one retry with the exact Hessian when it does not converge. Several
+deterministic starts (the data-driven :meth:`LawFit.guess` and log-normal perturbations of it
+with a fixed seed) are solved; the lowest objective wins.
 
 ``b1`` (steepness of the Coulomb term at zero speed) changes the torque only for
 ``|w| < ~3 / b1``: for the paper's ``b1 = 938`` that is below 0.003 rad/s, deep inside the stick
@@ -46,7 +47,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-import casadi as ca
 import numpy as np
 import pandas as pd
 
@@ -61,6 +61,7 @@ from drillid.data.preprocess import (
     slip_mask,
 )
 from drillid.errors import ConfigError, DataError, FitError
+from drillid.identify.problem import EXPONENT_GAP, LawProblem, LawSamples
 from drillid.identify.uncertainty import (
     CovarianceEstimate,
     bootstrap_covariance,
@@ -76,9 +77,6 @@ __all__ = ["LawFit", "PreparedData", "prepare_data", "synthetic_record"]
 TIME, SPEED, TORQUE = "time_s", "bit_speed_rad_s", "torque_on_bit_Nm"
 ACCELERATION = "bit_acceleration_rad_s2"
 REQUIRED = (TIME, SPEED, TORQUE)
-#: Smallest gap kept between b4 and b5 (Eq. 11 asks 0 < b4 < b5).
-EXPONENT_GAP = 1e-3
-SUCCESS = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 #: Correlation above which a pair of parameters is reported as not separable.
 CORRELATION_LIMIT = 0.99
 #: Condition number of the normalised curvature above which the fit is reported as near-singular.
@@ -388,6 +386,8 @@ class LawFit:
         if "b4" in fixed and "b5" in fixed and not fixed["b4"] < fixed["b5"]:
             raise ConfigError(f"Eq. (11) needs 0 < b4 < b5; fixed b4 = {fixed['b4']}, "
                               f"b5 = {fixed['b5']}")
+        if self.hessian not in ("gauss_newton", "exact"):
+            raise ConfigError(f"hessian must be 'gauss_newton' or 'exact', got {self.hessian!r}")
         if self.target not in ("slip", "mean_cycle"):
             raise ConfigError(f"target must be 'slip' or 'mean_cycle', got {self.target!r}")
         if self.uncertainty not in ("hac", "block_bootstrap"):
@@ -455,15 +455,13 @@ class LawFit:
         )
 
     # ------------------------------------------------------------------ targets
-    def _target_arrays(self, prepared: PreparedData) -> dict[str, np.ndarray]:
+    def _target_arrays(self, prepared: PreparedData) -> dict[str, Any]:
         used = prepared.used
         if self.target == "slip":
             positions = np.flatnonzero(used)
             return {"w": prepared.speed[used], "a": prepared.acceleration[used],
                     "t": prepared.time[used], "T": prepared.torque[used],
-                    "channels": np.vstack([prepared.channels[c][used]
-                                           for c in prepared.channels])
-                    if prepared.channels else np.zeros((0, int(used.sum()))),
+                    "channels": {c: v[used] for c, v in prepared.channels.items()},
                     "positions": positions, "n_grid": np.array(prepared.time.size)}
         frame = pd.DataFrame({TIME: prepared.time, SPEED: prepared.speed,
                               TORQUE: prepared.torque})
@@ -486,97 +484,26 @@ class LawFit:
         return {"w": cycle[f"{SPEED}_mean"].to_numpy()[keep],
                 "a": cycle[f"{ACCELERATION}_mean"].to_numpy()[keep],
                 "t": cycle[TIME].to_numpy()[keep], "T": cycle[f"{TORQUE}_mean"].to_numpy()[keep],
-                "channels": np.zeros((0, int(keep.sum()))), "positions": positions,
+                "channels": {}, "positions": positions,
                 "n_grid": np.array(len(cycle))}
 
     # ------------------------------------------------------------------ NLP
-    def _build(self, law: BitRockLaw, n: int, free: list[int], scales: np.ndarray,
-               base: np.ndarray, hessian_kind: str | None = None) -> dict[str, Any]:
-        n_par = len(law.parameters)
-        n_channels = len(law.channels)
-        n_rows = 5 + n_channels  # w, a, t, channels..., T, weight
-        # One sample as SX: its squared residual with exact gradient and Hessian in the
-        # normalised unknowns. Mapped with the unknowns shared and the outputs summed, this is
-        # a tight loop over compiled-graph calls; deriving the Hessian from the mapped MX graph
-        # instead costs about 20 times more per Ipopt iteration (measured).
-        z1 = ca.SX.sym("z", len(free))
-        w, a, t, channels, _ = law.symbols()
-        torque, weight = ca.SX.sym("T"), ca.SX.sym("weight")
-        selection = np.zeros((n_par, len(free)))
-        for j, index in enumerate(free):
-            selection[index, j] = scales[j]
-        p1 = ca.DM(base) + ca.mtimes(ca.DM(selection), z1)
-        tob1 = law.expression(w, a, t, channels, p1)
-        residual1 = torque - tob1
-        loss1 = 0.5 * weight * residual1**2
-        gradient1 = ca.gradient(loss1, z1)
-        if (hessian_kind or self.hessian) == "exact":
-            hessian1 = ca.hessian(loss1, z1)[0]
-        else:
-            # Gauss-Newton: positive semi-definite, so Ipopt needs no inertia correction on
-            # the long curved valleys of this law (b0-b2-beta1); exact at zero residual.
-            sensitivity = ca.jacobian(tob1, z1)
-            hessian1 = weight * ca.mtimes(sensitivity.T, sensitivity)
-        inputs1 = [z1, w, a, t, channels, torque, weight]
-        sample = ca.Function("sample", inputs1, [loss1, gradient1, hessian1])
-        per_sample = ca.Function("per_sample", inputs1, [residual1, ca.jacobian(tob1, z1).T])
-        shared = [True] + [False] * 6
-        summed = sample.map(n, shared, [True, True, True])
-        each = per_sample.map(n, shared, [False, False])
+    def _solve_options(self, hessian: str) -> dict[str, Any]:
+        # Gauss-Newton either converges in tens of iterations or crawls (then the exact
+        # Hessian takes over), so its budget is capped.
+        budget = self.max_iter if hessian == "exact" else min(self.max_iter, 100)
+        return {"max_iter": int(budget), **(self.ipopt_options or {})}
 
-        z = ca.MX.sym("z", len(free))
-        data = ca.MX.sym("data", n_rows * n)
-        table = ca.reshape(data, n_rows, n)
-        channel_rows = table[3 : 3 + n_channels, :] if n_channels else ca.MX(n_channels, n)
-        arguments = [z, table[0, :], table[1, :], table[2, :], channel_rows,
-                     table[3 + n_channels, :], table[4 + n_channels, :]]
-        loss, gradient, hessian = summed(*arguments)
-        residual, jacobian = each(*arguments)
-        names = law.parameters.names
-        p = ca.DM(base) + ca.mtimes(ca.DM(selection), z)
-        constraints = []
-        if "b4" in names and "b5" in names:
-            constraints.append(p[names.index("b5")] - p[names.index("b4")])
-        g = ca.vertcat(*constraints) if constraints else ca.MX(0, 1)
-        lam_f = ca.MX.sym("lam_f")
-        lam_g = ca.MX.sym("lam_g", g.numel())
-        # The constraint is linear, so only the objective contributes to the Hessian.
-        hess_lag = ca.Function("hess_lag", [z, data, lam_f, lam_g], [ca.triu(lam_f * hessian)],
-                               ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-        grad_f = ca.Function("grad_f", [z, data], [loss, gradient], ["x", "p"],
-                             ["f", "grad_f_x"])
-        options = {
-            "print_time": False,
-            "ipopt.print_level": 0,
-            "ipopt.sb": "yes",
-            # Gauss-Newton either converges in tens of iterations or crawls (then the exact
-            # Hessian takes over), so its budget is capped.
-            "ipopt.max_iter": int(self.max_iter if (hessian_kind or self.hessian) == "exact"
-                                  else min(self.max_iter, 100)),
-            "ipopt.tol": float(self.tol),
-            "ipopt.acceptable_tol": 1e-7,
+    def _problem(self, law: BitRockLaw, samples: LawSamples, fixed: dict[str, float],
+                 bounds: dict[str, tuple[float, float]], start: Mapping[str, float],
+                 torque_scale: float) -> LawProblem:
+        return LawProblem(
+            law, samples, fixed, scale_values=start, scaling="start", bounds=bounds,
+            torque_scale=torque_scale, hessian=self.hessian, name="lawfit",
             # The bounds are wide and rarely active, so a small initial barrier parameter
             # costs nothing and saves most iterations (measured: 15-25 instead of about 50).
-            "ipopt.mu_init": 1e-6,
-            "hess_lag": hess_lag,
-            "grad_f": grad_f,
-        }
-        options.update({f"ipopt.{k}": v for k, v in (self.ipopt_options or {}).items()})
-        solver = ca.nlpsol("lawfit", "ipopt", {"x": z, "p": data, "f": loss, "g": g}, options)
-        jacobian_function = ca.Function("jacobian", [z, data], [jacobian.T])
-        residual_function = ca.Function("residual", [z, data], [residual])
-        return {"solver": solver, "jacobian": jacobian_function, "residual": residual_function,
-                "n_rows": n_rows, "n_constraints": len(constraints)}
-
-    @staticmethod
-    def _data_vector(arrays: dict[str, np.ndarray], weights: np.ndarray,
-                     torque_scale: float) -> np.ndarray:
-        # Torques enter in units of their RMS and weights are normalised so that the
-        # objective is O(1) whatever the torque level and the sample count.
-        rows = [arrays["w"][None, :], arrays["a"][None, :], arrays["t"][None, :],
-                arrays["channels"], arrays["T"][None, :] / torque_scale,
-                (weights / weights.sum())[None, :]]
-        return np.vstack(rows).ravel(order="F")
+            ipopt_options={"tol": float(self.tol), "acceptable_tol": 1e-7, "mu_init": 1e-6},
+        )
 
     # ------------------------------------------------------------------ fitting
     def fit(self, data: Measurements | pd.DataFrame, mask: np.ndarray | None = None) -> LawFit:
@@ -610,93 +537,67 @@ class LawFit:
         torque_scale = float(np.sqrt(np.mean(arrays["T"] ** 2)))
         if not torque_scale > 0:
             raise DataError("the measured torque is zero at every fitted sample")
+        samples = LawSamples(arrays["w"], arrays["a"], arrays["t"], arrays["T"],
+                             arrays["channels"])
         first = start_values[0]
-        scales = np.array([abs(first[names[i]]) if first[names[i]] != 0 else 1.0 for i in free])
-        # The torque is fitted in RMS units, so b0 (and additive torques) scale with it.
-        unit_scale = np.array([torque_scale if law.parameters[names[i]].unit == "N m" else 1.0
-                               for i in free])
-        scales = scales / unit_scale
-        base = np.array([fixed.get(name, 0.0) for name in names], dtype=float)
-        base = base / np.array([torque_scale if law.parameters[name].unit == "N m" else 1.0
-                                for name in names])
         build_started = timer.perf_counter()
-        problem = self._build(law, n, free, scales, base)
+        problem = self._problem(law, samples, fixed, bounds, first, torque_scale)
+        problem.solver(options=self._solve_options(self.hessian))
         build_seconds = timer.perf_counter() - build_started
-        weights = np.ones(n)
-        vector = self._data_vector(arrays, weights, torque_scale)
-        lower = np.array([bounds[names[i]][0] for i in free]) / unit_scale / scales
-        upper = np.array([bounds[names[i]][1] for i in free]) / unit_scale / scales
-        g_bounds = ([EXPONENT_GAP], [math.inf]) if problem["n_constraints"] else ([], [])
 
-        def physical(z: np.ndarray) -> np.ndarray:
-            return np.asarray(z) * scales * unit_scale
-
-        self_free = [names[i] for i in free]
+        self_free = problem.free_names
         screen = self._screen_stride(n)
         records: list[dict[str, Any]] = []
         ipopt_seconds = evaluation_seconds = 0.0
 
-        def solve(solver, vector_, z0):
+        def solve(core: LawProblem, z0: np.ndarray, hessian: str | None = None) -> dict[str, Any]:
             nonlocal ipopt_seconds, evaluation_seconds
-            solve_started = timer.perf_counter()
-            result = solver(x0=np.clip(z0, lower, upper), p=vector_, lbx=lower, ubx=upper,
-                            lbg=g_bounds[0], ubg=g_bounds[1])
-            ipopt_seconds += timer.perf_counter() - solve_started
-            stats = solver.stats()
-            evaluation_seconds += sum(float(v) for k, v in stats.items()
-                                      if k.startswith("t_wall_nlp_"))
-            status = str(stats.get("return_status", "unknown"))
-            objective = float(result["f"])
-            return {"status": status, "objective": objective,
-                    "iterations": int(stats.get("iter_count", 0)),
-                    "z": np.asarray(result["x"]).ravel(),
-                    "success": status in SUCCESS and math.isfinite(objective)}
+            hessian = hessian or self.hessian
+            solution = core.solve(z0, hessian=hessian, options=self._solve_options(hessian))
+            ipopt_seconds += solution.seconds
+            evaluation_seconds += solution.evaluation_seconds
+            return {"status": solution.status, "objective": solution.objective,
+                    "iterations": solution.iterations, "z": solution.z,
+                    "success": solution.success}
+
+        def finals(z: np.ndarray) -> dict[str, float]:
+            return dict(zip(self_free, problem.physical(z).tolist(), strict=True))
 
         if screen > 1:
             # Screening: every start is solved on every `screen`-th sample (neighbouring
             # samples are nearly equal at these rates, so the optimum barely moves), then the
-            # best is polished on all samples. This keeps several starts affordable.
-            subset = {key: (value[..., ::screen] if key not in ("positions", "n_grid") else value)
-                      for key, value in arrays.items()}
-            n_subset = subset["w"].size
-            screening = self._build(law, n_subset, free, scales, base)
-            subset_vector = self._data_vector(subset, np.ones(n_subset), torque_scale)
+            # best is polished on all samples. This keeps several starts affordable. The
+            # subset keeps the full record's torque unit and scales, so z means the same.
+            screening = self._problem(law, samples.every(screen), fixed, bounds, first,
+                                      torque_scale)
         else:
-            screening, subset_vector = problem, vector
+            screening = problem
         iterator = start_values
         if self.progress and len(start_values) > 1:
             from tqdm import tqdm
 
             iterator = tqdm(start_values, desc="law fit starts", unit="start")
-        exact_screening: dict[str, Any] | None = None
         for index, values in enumerate(iterator):
-            z0 = np.array([values[names[i]] for i in free]) / unit_scale / scales
-            record = solve(screening["solver"], subset_vector, z0)
+            z0 = screening.z_of(values)
+            record = solve(screening, z0)
             if not record["success"] and self.hessian != "exact":
                 # Gauss-Newton can crawl along a valley that ends on a bound (measured on the
                 # lab rig: b4 -> 0, b5 -> 5); the exact Hessian then converges. Retry once.
-                if exact_screening is None:
-                    n_screen = subset_vector.size // screening["n_rows"]
-                    exact_screening = self._build(law, n_screen, free, scales, base, "exact")
-                retry = solve(exact_screening["solver"], subset_vector, z0)
+                retry = solve(screening, z0, "exact")
                 retry["retried_exact_hessian"] = True
                 record = retry if retry["success"] or not record["success"] else record
             record.update(start=index, values=dict(values), stage="screen" if screen > 1
-                          else "full",
-                          final=dict(zip(self_free, physical(record["z"]).tolist(),
-                                         strict=True)))
+                          else "full", final=finals(record["z"]))
             records.append(record)
         good = [r for r in records if r["success"]]
         if good and screen > 1:
             chosen = min(good, key=lambda r: r["objective"])
-            polished = solve(problem["solver"], vector, chosen["z"])
+            polished = solve(problem, chosen["z"])
             if not polished["success"] and self.hessian != "exact":
-                exact = self._build(law, n, free, scales, base, "exact")
-                polished = solve(exact["solver"], vector, chosen["z"])
+                polished = solve(problem, chosen["z"], "exact")
                 polished["retried_exact_hessian"] = True
             polished.update(start=chosen["start"], values=chosen["values"], stage="full",
-                            final=dict(zip(self_free, physical(polished["z"]).tolist(),
-                                           strict=True)))
+                            final=finals(polished["z"]))
             records.append(polished)
             good = [polished] if polished["success"] else []
         self.starts_ = [{k: v for k, v in r.items() if k != "z"} for r in records]
@@ -712,12 +613,9 @@ class LawFit:
             )
         best = min(good, key=lambda r: r["objective"])
         z_hat = best["z"]
-        estimate = physical(z_hat)
-        params = {name: float(fixed[name]) if name in fixed else 0.0 for name in names}
-        for j, i in enumerate(free):
-            params[names[i]] = float(estimate[j])
+        params = problem.values_of(z_hat)
         self.params_ = params
-        self.free_ = [names[i] for i in free]
+        self.free_ = list(self_free)
         self.fixed_ = dict(fixed)
         self.ipopt_status_ = best["status"]
         self.objective_ = best["objective"]
@@ -726,9 +624,9 @@ class LawFit:
         self.build_seconds_ = build_seconds
         self.torque_scale_Nm_ = torque_scale
 
-        residual = np.asarray(problem["residual"](z_hat, vector)).ravel() * torque_scale
-        jacobian_z = np.asarray(problem["jacobian"](z_hat, vector)) * torque_scale
-        jacobian = jacobian_z / (scales * unit_scale)[None, :]  # d model / d physical parameter
+        residual = problem.residual(z_hat) * torque_scale
+        jacobian_z = problem.jacobian(z_hat) * torque_scale
+        jacobian = jacobian_z / problem.scales[None, :]  # d model / d physical parameter
         self.residuals_ = residual
         self.fit_rmse_Nm_ = float(np.sqrt(np.mean(residual**2)))
         self.n_samples_used_ = int(n) if self.target == "slip" else int(prepared.used.sum())
@@ -738,8 +636,7 @@ class LawFit:
         self.n_grid_ = int(arrays["n_grid"])
         self.jacobian_ = jacobian
 
-        covariance = self._covariance(problem, arrays, torque_scale, jacobian, residual,
-                                      physical, z_hat, lower, upper, g_bounds)
+        covariance = self._covariance(problem, arrays, jacobian, residual, z_hat)
         self.uncertainty_ = covariance
         labels = self.free_
         self.covariance_ = pd.DataFrame(covariance.covariance, index=labels, columns=labels)
@@ -805,23 +702,22 @@ class LawFit:
             starts.append(values)
         return starts
 
-    def _covariance(self, problem, arrays, torque_scale, jacobian, residual, physical, z_hat,
-                    lower, upper, g_bounds) -> CovarianceEstimate:
+    def _covariance(self, problem: LawProblem, arrays: dict[str, Any], jacobian: np.ndarray,
+                    residual: np.ndarray, z_hat: np.ndarray) -> CovarianceEstimate:
         positions, n_grid = arrays["positions"], int(arrays["n_grid"])
         if self.uncertainty == "hac":
             return hac_covariance(jacobian, residual, positions, n_grid=n_grid,
                                   bandwidth=self.bandwidth)
-        solver = problem["solver"]
+        options = self._solve_options(self.hessian)
 
         def refit(weights: np.ndarray) -> np.ndarray | None:
             if weights.sum() <= 0:
                 return None
-            vector = self._data_vector(arrays, weights, torque_scale)
-            result = solver(x0=z_hat, p=vector, lbx=lower, ubx=upper, lbg=g_bounds[0],
-                            ubg=g_bounds[1])
-            if str(solver.stats().get("return_status")) not in SUCCESS:
+            # A replicate is the same problem with resampled weights: no new NLP.
+            solution = problem.solve(z_hat, weights, options=options)
+            if not solution.success:
                 return None
-            return physical(np.asarray(result["x"]).ravel())
+            return problem.physical(solution.z)
 
         scores = residual[:, None] * jacobian
         return bootstrap_covariance(refit, residual, positions, n_grid,
