@@ -9,7 +9,7 @@ from typing import Any
 
 import click
 
-from drillid.cli.common import reports_errors, write_json
+from drillid.cli.common import reports_errors, string_option, write_json
 from drillid.errors import ConfigError, DataError, FitError
 
 logger = logging.getLogger(__name__)
@@ -182,8 +182,7 @@ def parameter_table(result: dict[str, Any]) -> str:
 @click.option("--effect-file", "effect_files", multiple=True,
               type=click.Path(dir_okay=False, path_type=Path),
               help="Python file defining and registering a user effect (repeatable).")
-@click.option("--string", "string_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="String description the parameters are meant for (recorded).")
+@string_option(default=None, help="String description the parameters are meant for (recorded).")
 @click.option("--window", default=None, help="Time window START:STOP [s] to calibrate on.")
 @click.option("--resample", "resample_hz", type=float, default=None,
               help="Resample onto a uniform grid [Hz] (irregular records).")

@@ -19,6 +19,25 @@ DEFAULT_STRING = REPOSITORY_ROOT / "calibration" / "field_string.toml"
 DEFAULT_PARAMS = REPOSITORY_ROOT / "calibration" / "paper.toml"
 
 
+def _file_option(flag: str, destination: str, default: Path | None, help: str,
+                 exists: bool) -> Callable:
+    return click.option(flag, destination,
+                        type=click.Path(exists=exists, dir_okay=False, path_type=Path),
+                        default=default, show_default=default is not None, help=help)
+
+
+def params_option(default: Path | None = DEFAULT_PARAMS,
+                  help: str = "Parameter file (law and PSD).", exists: bool = False) -> Callable:
+    """The ``--params FILE`` option (a parameter file as written by ``drillid calibrate``)."""
+    return _file_option("--params", "params", default, help, exists)
+
+
+def string_option(default: Path | None = DEFAULT_STRING,
+                  help: str = "String description file.", exists: bool = False) -> Callable:
+    """The ``--string FILE`` option (a string description, passed as ``string_path``)."""
+    return _file_option("--string", "string_path", default, help, exists)
+
+
 class DrillidCommandError(click.ClickException):
     """A library error shown to the user as one message (exit code 2)."""
 

@@ -6,22 +6,26 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, reports_errors, write_json
+from drillid.cli.common import (
+    DEFAULT_STRING,
+    params_option,
+    reports_errors,
+    string_option,
+    write_json,
+)
 
 
 @click.command()
 @click.argument("data", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--params", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_PARAMS, show_default=True, help="Calibrated parameter file.")
+@params_option(help="Calibrated parameter file.")
 @click.option("--after", "after_params", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="A second parameter file to show before/after.")
 @click.option("--columns", default=None, help="Column mapping key=source[:unit],...")
 @click.option("--window", default=None, help="Time window START:STOP [s].")
 @click.option("--lowpass", "lowpass_hz", type=float, default=None,
               help="Zero-phase low-pass of speed and torque [Hz].")
-@click.option("--string", "string_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="String file for the dynamic level (default: the field "
-                                 "string; use --no-dynamic for a record of another rig).")
+@string_option(default=None, help="String file for the dynamic level (default: the field "
+                                   "string; use --no-dynamic for a record of another rig).")
 @click.option("--dynamic/--no-dynamic", default=True, show_default=True,
               help="Also simulate the string and compare cycle statistics and spectra.")
 @click.option("--predictions", "predictions_path",

@@ -7,10 +7,10 @@ from pathlib import Path
 import click
 
 from drillid.cli.common import (
-    DEFAULT_PARAMS,
-    DEFAULT_STRING,
+    params_option,
     parse_range,
     reports_errors,
+    string_option,
     write_json,
 )
 
@@ -31,10 +31,8 @@ def _sampler(params, string_path, duration, seed, workers, scheduler, psd_scale=
 
 def _common(function):
     options = [
-        click.option("--params", type=click.Path(dir_okay=False, path_type=Path),
-                     default=DEFAULT_PARAMS, show_default=True, help="Parameter file."),
-        click.option("--string", "string_path", type=click.Path(dir_okay=False, path_type=Path),
-                     default=DEFAULT_STRING, show_default=True, help="String description."),
+        params_option(help="Parameter file."),
+        string_option(help="String description."),
         click.option("--threshold", type=float, default=0.5, show_default=True,
                      help="Severity threshold on gamma."),
         click.option("--risk", type=float, default=0.05, show_default=True,
@@ -180,10 +178,8 @@ def describe_deterministic(deterministic: dict, threshold: float, high: float) -
 @click.command("design-report")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="Page to write (default docs/design.md).")
-@click.option("--params", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_PARAMS, show_default=True, help="Parameter file.")
-@click.option("--string", "string_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_STRING, show_default=True, help="String description.")
+@params_option(help="Parameter file.")
+@string_option(help="String description.")
 @click.option("--workers", type=int, default=None, help="Local worker processes.")
 @click.option("--quick", is_flag=True, help="Short runs and few samples (for tests).")
 @reports_errors

@@ -6,7 +6,12 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, reports_errors, write_json
+from drillid.cli.common import (
+    DEFAULT_STRING,
+    params_option,
+    reports_errors,
+    write_json,
+)
 from drillid.simulate.schemes import DEFAULT_SCHEME, SCHEMES
 
 
@@ -70,9 +75,7 @@ def run_model(config, params, omega, duration, scheme, dt, seed=None, eta_scale=
 @click.option("--config", type=click.Path(dir_okay=False, path_type=Path),
               default=DEFAULT_STRING, show_default=True,
               help="String description file (sections, mesh, modes, damping).")
-@click.option("--params", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_PARAMS, show_default=True,
-              help="Bit-rock parameter file (as written by `drillid calibrate`).")
+@params_option(help="Bit-rock parameter file (as written by `drillid calibrate`).")
 @click.option("--omega", type=float, required=True, help="Top-drive speed [rad/s].")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
               help="Simulated time [s].")

@@ -6,15 +6,17 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, reports_errors, write_json
+from drillid.cli.common import (
+    params_option,
+    reports_errors,
+    string_option,
+    write_json,
+)
 
 
 @click.command()
-@click.option("--params", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=DEFAULT_PARAMS, show_default=True, help="Parameter file (law and PSD).")
-@click.option("--string", "string_path", type=click.Path(exists=True, dir_okay=False,
-              path_type=Path), default=DEFAULT_STRING, show_default=True,
-              help="String description file.")
+@params_option(exists=True)
+@string_option(exists=True)
 @click.option("--omega", type=float, default=12.6, show_default=True,
               help="Top speed [rad/s] (the field record: 12.6).")
 @click.option("--duration", type=float, default=2000.0, show_default=True,

@@ -6,7 +6,12 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, parse_range, reports_errors
+from drillid.cli.common import (
+    params_option,
+    parse_range,
+    reports_errors,
+    string_option,
+)
 
 
 def load_model(params: Path, string_path: Path):
@@ -19,11 +24,8 @@ def load_model(params: Path, string_path: Path):
 
 
 @click.command()
-@click.option("--params", type=click.Path(exists=True, dir_okay=False, path_type=Path),
-              default=DEFAULT_PARAMS, show_default=True, help="Parameter file (law and PSD).")
-@click.option("--string", "string_path", type=click.Path(exists=True, dir_okay=False,
-              path_type=Path), default=DEFAULT_STRING, show_default=True,
-              help="String description file.")
+@params_option(exists=True)
+@string_option(exists=True)
 @click.option("--omega", default="6:27:1", show_default=True,
               help="Top speeds START:STOP:STEP in rad/s (STOP included).")
 @click.option("--samples", type=int, default=500, show_default=True,

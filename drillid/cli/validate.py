@@ -6,17 +6,20 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING, REPOSITORY_ROOT, reports_errors
+from drillid.cli.common import (
+    REPOSITORY_ROOT,
+    params_option,
+    reports_errors,
+    string_option,
+)
 
 
 @click.command()
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
               default=REPOSITORY_ROOT / "docs" / "validation.md", show_default=True,
               help="Report to write (figures go to figures/ beside it).")
-@click.option("--string", "string_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_STRING, show_default=True, help="String description file.")
-@click.option("--params", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_PARAMS, show_default=True, help="Parameter file.")
+@string_option()
+@params_option(help="Parameter file.")
 @click.option("--quick", is_flag=True, help="Short runs (for tests); numbers are indicative.")
 @reports_errors
 def validate(out: Path, string_path: Path, params: Path, quick: bool) -> None:
