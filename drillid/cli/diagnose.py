@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import reports_errors, write_json
+from drillid.cli.common import reports_errors, string_option, write_json
 
 
 def load_record(data: Path, columns: str | None, window: str | None = None,
@@ -68,6 +68,9 @@ def starting_model(params: Path | None, law_name: str | None):
 @click.option("--gap", "gap_s", type=float, default=None,
               help="Gap between test block and training samples [s] (default: from the "
                    "residual correlation time).")
+@string_option(default=None, help="String that made the record (e.g. calibration/"
+              "field_string.toml): dynamic-level effects (top_drive) are then scored on "
+              "simulations of it. Default: not scored.")
 @click.option("--threshold", type=float, default=0.02, show_default=True,
               help="Fraction of the CV mean-square error an effect must remove.")
 @click.option("--auto", "auto", is_flag=True,
@@ -80,12 +83,12 @@ def starting_model(params: Path | None, law_name: str | None):
 def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str | None,
              effect_files: tuple[Path, ...], columns: str | None, window: str | None,
              resample_hz: float | None, lowpass_hz: float | None, n_folds: int,
-             gap_s: float | None, threshold: float, auto: bool, json_path: Path,
-             report_dir: Path | None) -> None:
+             gap_s: float | None, string_path: Path | None, threshold: float, auto: bool,
+             json_path: Path, report_dir: Path | None) -> None:
     """Score every applicable effect missing from the model by blocked cross-validation."""
     from drillid.diagnose.auto import AutoDiagnosis
     from drillid.diagnose.candidates import Diagnosis
-    from drillid.diagnose.report import add_command, diagnosis_markdown, steps_markdown
+    from drillid.diagnose.report import add_command
     from drillid.model.effects import get_effect, load_effect_file
 
     for path in effect_files:
@@ -97,6 +100,10 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
     record = load_record(data, columns, window, resample_hz)
     options = {"n_folds": n_folds, "threshold": threshold, "lowpass_hz": lowpass_hz,
                "progress": True}
+    if string_path is not None:
+        from drillid.model.string import StringDescription
+
+        options["string"] = StringDescription.from_toml(string_path)
     if auto:
         run = AutoDiagnosis(law, values, effects=names, gap_s=gap_s, **options).fit(record)
         payload = run.to_dict()
@@ -105,13 +112,10 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
         click.echo(f"added: {', '.join(run.added_) or 'nothing'}; final model "
                    f"{run.final_law_.label}")
         if report_dir is not None:
-            from drillid.plots.diagnose import error_by_version
+            from drillid.reports.diagnosis import write_auto_report
 
-            report_dir.mkdir(parents=True, exist_ok=True)
-            figure = error_by_version(run.table(), report_dir / "error_by_version.png")
-            text = "# drillid diagnose --auto\n\n" + steps_markdown(payload, figure.name)
-            (report_dir / "diagnosis.md").write_text(text)
-            click.echo(f"report: {report_dir / 'diagnosis.md'}")
+            page = write_auto_report(run, str(data), report_dir)
+            click.echo(f"report: {page}")
         return
     diagnosis = Diagnosis(law, values=values, effects=names, gap_s=gap_s, **options).fit(record)
     payload = diagnosis.to_dict()
@@ -127,10 +131,10 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
     if verdict:
         click.echo("add it: " + add_command(str(data), payload["model"]["effects"], verdict))
     if report_dir is not None:
-        report_dir.mkdir(parents=True, exist_ok=True)
-        text = diagnosis_markdown(payload, str(data), [])
-        (report_dir / "diagnosis.md").write_text(text)
-        click.echo(f"report: {report_dir / 'diagnosis.md'}")
+        from drillid.reports.diagnosis import write_diagnosis_report
+
+        page = write_diagnosis_report(diagnosis, str(data), report_dir)
+        click.echo(f"report: {page}")
 
 
 @click.command("diagnose-lab-report")

@@ -73,6 +73,8 @@ class AutoDiagnosis:
     ----------
     steps_ : list of AutoStep
         One per model version, the starting model first.
+    diagnoses_ : list of Diagnosis
+        The fitted diagnosis of each step (same order), for figures and further analysis.
     added_ : list of str
         Effects added, in order.
     final_law_ : BitRockLaw
@@ -95,6 +97,7 @@ class AutoDiagnosis:
         law = self.law if isinstance(self.law, BitRockLaw) else BitRockLaw.named(self.law)
         values = self.values
         steps: list[AutoStep] = []
+        diagnoses: list[Diagnosis] = []
         gap = self.options.pop("gap_s", None)
         effects = list(self.effects) if self.effects is not None else None
         for _ in range(self.max_steps + 1):
@@ -109,6 +112,7 @@ class AutoDiagnosis:
                             diagnosis.baseline_["fit_rmse_Nm"], diagnosis.verdict_, report,
                             dict(diagnosis.baseline_["parameters"]))
             steps.append(step)
+            diagnoses.append(diagnosis)
             logger.info("auto step %d: %s, CV RMSE %.4g N m, adds %s", len(steps), law.label,
                         step.cv_rmse_Nm, step.added)
             if diagnosis.verdict_ is None or len(steps) > self.max_steps:
@@ -119,6 +123,7 @@ class AutoDiagnosis:
             values = {**diagnosis.scores_[winner["effect"]].full.values}
             law = law.with_effects(diagnosis.verdict_)
         self.steps_ = steps
+        self.diagnoses_ = diagnoses
         self.added_ = [s.added for s in steps if s.added is not None]
         self.final_law_ = law
         self.final_values_ = dict(steps[-1].parameters)

@@ -11,8 +11,10 @@ column it ``requires``. ``rock_drift`` (time) is not offered next to ``rock_drif
 the depth channel is a linear function of time (correlation above :data:`SAME_COORDINATE`):
 the two are then the same model, and depth is the physical coordinate of rock strength.
 Dynamic-level effects (``top_drive``) change the string's drive, not the law: the law-level
-diagnosis is blind to them by construction, and they are reported as *not scored here*; the
-dynamic comparison of :func:`drillid.diagnose.compare.dynamic_comparison` is where they show.
+fit is blind to them by construction. They are scored when the diagnosis is given the string
+that made the record (``string=``, ``--string``), on simulations of the string over the record
+(:mod:`drillid.diagnose.dynamic`: the slow bit speed per block, with the same significance rule);
+without a string they are reported as *not scored*.
 
 Identifiability (:func:`identifiability`)
 -----------------------------------------
@@ -69,7 +71,7 @@ from drillid.diagnose.fitting import (
     default_fixed,
     guess_values,
 )
-from drillid.errors import ConfigError, DataError, FitError
+from drillid.errors import ConfigError, DataError, DrillidError, FitError
 from drillid.identify.lawfit import PreparedData, prepare_data
 from drillid.model.effects import available_effects, get_effect
 from drillid.model.law import BitRockLaw
@@ -91,6 +93,13 @@ SAME_COORDINATE = 0.999
 ZERO_SIGMAS = 2.0
 #: Default rate the usable samples are thinned to before fitting [Hz].
 FIT_RATE_HZ = 25.0
+#: Ipopt iteration caps of the full fits and of the warm-started fold fits. Measured on the real
+#: lab record (``drillid diagnose-lab-report``, 4 steps, 5 folds): with caps of 150 and 60, 118
+#: fits stopped at the cap and the rejected candidates' scores were distorted (viscous at step
+#: 0: -12.1 % instead of 0.0 %); with 3000 and 1000 every fit converged, the verdicts and the
+#: steps' errors were unchanged to four digits, and the run took 164 s instead of 88 s.
+MAX_ITER = 3000
+FOLD_MAX_ITER = 1000
 
 
 def _columns_of(data: Measurements | pd.DataFrame) -> pd.DataFrame:
@@ -105,7 +114,8 @@ def _columns_of(data: Measurements | pd.DataFrame) -> pd.DataFrame:
 
 
 def applicable_effects(law: BitRockLaw, data: Measurements | pd.DataFrame,
-                       effects: Sequence[str] | None = None) -> tuple[list[str], dict[str, str]]:
+                       effects: Sequence[str] | None = None,
+                       dynamic: bool = False) -> tuple[list[str], dict[str, str]]:
     """Effects the diagnosis may add to ``law`` on ``data``, and why the others are not tried.
 
     Parameters
@@ -117,6 +127,8 @@ def applicable_effects(law: BitRockLaw, data: Measurements | pd.DataFrame,
     effects
         Restrict to these names (each must exist; a missing column is then an error, since the
         user asked for it explicitly). None: every registered effect.
+    dynamic
+        Offer dynamic-level effects too (the caller can simulate the string).
 
     Returns
     -------
@@ -143,11 +155,11 @@ def applicable_effects(law: BitRockLaw, data: Measurements | pd.DataFrame,
                 )
             skipped[name] = f"the data has no {', '.join(missing)} column"
             continue
-        if effect.level == "dynamic":
+        if effect.level == "dynamic" and not dynamic:
             skipped[name] = (
                 "dynamic-level effect (changes the string's drive, not the bit-rock law): the "
-                "law-level fit of torque against bit speed is blind to it; see the dynamic "
-                "comparison of `drillid compare`"
+                "law-level fit is blind to it; give the string that made the record (--string "
+                "FILE, or string= in Python) to score it on simulations"
             )
             continue
         offered.append(name)
@@ -267,6 +279,10 @@ class Diagnosis:
         Significance threshold on the fraction of CV mean-square error removed.
     lowpass_hz, acceleration_window_s, margin_s, stick_threshold_rad_s
         Data preparation (:func:`drillid.identify.lawfit.prepare_data`).
+    string
+        The :class:`~drillid.model.string.StringDescription` of the string that made the
+        record: dynamic-level effects are then scored on simulations of it
+        (:mod:`drillid.diagnose.dynamic`). None: they are not scored.
     fit_rate_hz
         Usable samples are thinned to about this rate before fitting (every k-th sample,
         ``k = round(rate / fit_rate_hz)``); None keeps all. The residual is correlated over
@@ -300,7 +316,8 @@ class Diagnosis:
                  gap_s: float | None = None, threshold: float = IMPROVEMENT_THRESHOLD,
                  lowpass_hz: float | None = None, acceleration_window_s: float = 0.1,
                  margin_s: float = 0.05, stick_threshold_rad_s: float | None = None,
-                 fit_rate_hz: float | None = FIT_RATE_HZ, progress: bool = False) -> None:
+                 fit_rate_hz: float | None = FIT_RATE_HZ, string: Any | None = None,
+                 progress: bool = False) -> None:
         self.law = law
         self.values = values
         self.effects = effects
@@ -312,6 +329,7 @@ class Diagnosis:
         self.margin_s = margin_s
         self.stick_threshold_rad_s = stick_threshold_rad_s
         self.fit_rate_hz = fit_rate_hz
+        self.string = string
         self.progress = progress
 
     # ------------------------------------------------------------------ settings
@@ -374,7 +392,8 @@ class Diagnosis:
                     off = 0.0 if p.lower <= 0.0 <= p.upper else p.default
                     second[p.name] = off + 0.1 * (p.default - off)
             starts.append(second)
-        problem = WeightedLawProblem(law, prepared, fixed, scale_values=first)
+        problem = WeightedLawProblem(law, prepared, fixed, scale_values=first,
+                                     max_iter=MAX_ITER, fold_max_iter=FOLD_MAX_ITER)
         full = problem.solve(starts[:1])
         if len(starts) > 1 and (not full.success or self._on_bound(problem, full)):
             full = problem.solve(starts)
@@ -392,7 +411,8 @@ class Diagnosis:
         """Fit the starting model, score every candidate; returns self."""
         self._check()
         law = self._start_law()
-        offered, skipped = applicable_effects(law, data, self.effects)
+        offered, skipped = applicable_effects(law, data, self.effects,
+                                              dynamic=self.string is not None)
         channels = sorted({c for name in offered for c in get_effect(name).requires
                            if get_effect(name).level == "law"} | set(law.channels))
         self.law_ = law
@@ -429,6 +449,7 @@ class Diagnosis:
         self.baseline_ = {
             "cv_rmse_Nm": base_score.cv_rmse_Nm,
             "fit_rmse_Nm": base_score.fit_rmse_Nm,
+            "converged": base_score.converged,
             "fold_rmse_Nm": base_score.fold_rmse_Nm.tolist(),
             "parameters": dict(base_values),
         }
@@ -439,7 +460,11 @@ class Diagnosis:
             iterator = tqdm(offered, desc="diagnose: candidates", unit="effect")
         candidates = []
         for name in iterator:
-            candidates.append(self._candidate(name, law, base_values, base_score))
+            if get_effect(name).level == "dynamic":
+                candidates.append(self._dynamic_candidate(name, law, base_values, base_score,
+                                                          data))
+            else:
+                candidates.append(self._candidate(name, law, base_values, base_score))
         candidates.sort(key=lambda c: (not (c["significant"] and c["identifiable"]),
                                        -c["improvement"]))
         self.candidates_ = candidates
@@ -470,6 +495,9 @@ class Diagnosis:
         prefix = effect.parameter_prefix()
         own = {prefix + p.name: score.full.values[prefix + p.name] for p in effect.parameters}
         explanation = self._explain(name, effect, comparison, identifiable, reasons)
+        if not score.converged:
+            explanation += (" Ipopt stopped before converging on some of these fits (the best "
+                            "point found is scored).")
         return {
             "effect": name,
             "cv_rmse_Nm": score.cv_rmse_Nm,
@@ -485,9 +513,62 @@ class Diagnosis:
             "parameters": own,
             "jackknife_std": details["jackknife_std"],
             "condition_number": details["condition_number"],
+            "converged": score.converged,
             "level": effect.level,
             "summary": effect.summary,
             "explanation": explanation,
+        }
+
+    def _dynamic_candidate(self, name: str, law: BitRockLaw, base_values: Mapping[str, float],
+                           base_score: CVScore, data: Measurements | pd.DataFrame
+                           ) -> dict[str, Any]:
+        """Score a dynamic-level effect on simulations of the string (module docstring)."""
+        from drillid.diagnose.dynamic import score_dynamic_effect
+
+        effect = get_effect(name)
+        blocks = [(fold.start_s, fold.end_s) for fold in self.folds_]
+        try:
+            result = score_dynamic_effect(name, data, law, base_values, self.string, blocks,
+                                          self.threshold)
+        except DrillidError as error:
+            logger.warning("dynamic candidate %s could not be scored: %s", name, error)
+            return {"effect": name, "cv_rmse_Nm": base_score.cv_rmse_Nm,
+                    "improvement": -math.inf, "folds_improved": 0, "n_folds": self.n_folds,
+                    "significant": False, "identifiable": False, "parameters": {},
+                    "level": effect.level,
+                    "explanation": f"the simulations with and without {name} failed: {error}"}
+        # The law is unchanged, so its law-level score is the baseline's; the next model
+        # version of --auto starts from it.
+        self.scores_[name] = base_score
+        details = result["details"]
+        text = (f"adding {name} ({effect.summary}) removes {result['improvement']:.1%} of the "
+                f"mean-square error of the slow bit speed (moving average over "
+                f"{details['window_s']:.3g} s, simulated with the calibrated law vs measured) "
+                f"and improves {result['folds_improved']} of {result['n_folds']} blocks by "
+                f"more than {self.threshold:.0%}")
+        text += (" (significant)." if result["significant"] else
+                 f" (not significant: the rule asks more than {self.threshold:.0%} overall and "
+                 f"at least {result['folds_required']} improved blocks).")
+        text += " The law-level error is unchanged: the effect acts on the string's drive."
+        if not result["identifiable"]:
+            text += " Not identifiable from these data: " + "; ".join(result["reasons"]) + "."
+        return {
+            "effect": name,
+            "cv_rmse_Nm": base_score.cv_rmse_Nm,
+            "fit_rmse_Nm": base_score.fit_rmse_Nm,
+            "fold_rmse_Nm": base_score.fold_rmse_Nm.tolist(),
+            "improvement": result["improvement"],
+            "fold_improvements": result["fold_improvements"],
+            "folds_improved": result["folds_improved"],
+            "folds_required": result["folds_required"],
+            "n_folds": result["n_folds"],
+            "significant": result["significant"],
+            "identifiable": result["identifiable"],
+            "parameters": {},
+            "level": effect.level,
+            "summary": effect.summary,
+            "explanation": text,
+            "dynamic": details,
         }
 
     def _explain(self, name, effect, comparison, identifiable, reasons) -> str:

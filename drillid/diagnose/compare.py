@@ -14,9 +14,8 @@ Dynamic level (:func:`dynamic_comparison`)
     one (the ``top_drive`` effect) or by its mean otherwise, compared with the measured bit speed
     through cycle statistics (period, stick and slip durations, gamma, peak speed) and the bit
     speed spectra. The simulation is deterministic (no eta): cycle statistics are averages over
-    the record, which eta changes little at the paper's amplitude; the two runs of
-    :func:`top_drive_effect` (constant mean vs measured top speed) use the same law, so their
-    difference is the effect of the drive alone.
+    the record, which eta changes little at the paper's amplitude. Whether the measured drive
+    matters is scored by the diagnosis (:mod:`drillid.diagnose.dynamic`).
 """
 
 from __future__ import annotations
@@ -41,7 +40,7 @@ from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["LawComparison", "compare_law", "dynamic_comparison", "top_drive_effect"]
+__all__ = ["LawComparison", "compare_law", "dynamic_comparison"]
 
 
 @dataclass
@@ -207,20 +206,19 @@ def dynamic_comparison(
     Parameters
     ----------
     data
-        The record (``time_s``, ``bit_speed_rad_s``; ``top_speed_rad_s`` to drive the string).
+        The record (``time_s``, ``bit_speed_rad_s``, ``top_speed_rad_s``).
     law, values
         The calibrated law.
     string
         A :class:`~drillid.model.string.StringDescription` of the string that made the record.
     drive
-        ``"measured"`` (the measured top speed drives the string), ``"constant"`` (its mean, or
-        a constant ``omega`` read from the mean top speed) or ``"auto"`` (measured when the
-        record has a top-speed channel).
+        ``"measured"`` (the measured top speed drives the string: the ``top_drive`` effect),
+        ``"constant"`` (its mean) or ``"auto"`` (measured).
     warmup_s
-        Simulated time before the record starts, at the first measured top speed.
+        Simulated time before the record starts, at the first measured inputs.
     """
+    from drillid.diagnose.dynamic import simulate_record
     from drillid.simulate.metrics import analyse
-    from drillid.simulate.runner import Simulator
 
     frame = data.frame if isinstance(data, Measurements) else data
     if "top_speed_rad_s" not in frame.columns:
@@ -233,30 +231,13 @@ def dynamic_comparison(
     drive = "measured" if drive == "auto" else drive
     time = frame["time_s"].to_numpy(dtype=float)
     rate = 1.0 / float(np.median(np.diff(time)))
-    valid = (data.valid_for("top_speed_rad_s") if isinstance(data, Measurements)
-             else np.isfinite(frame["top_speed_rad_s"].to_numpy(dtype=float)))
-    top = fill_gaps(frame["top_speed_rad_s"].to_numpy(dtype=float), valid)
     speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
-    omega = float(np.mean(top))
-    duration = float(time[-1] - time[0])
-    dt = 1.0 / rate
-    channels = None
-    if law.channels:
-        channels = {}
-        for name in law.channels:
-            signal = frame[name].to_numpy(dtype=float)
-            warm = np.full(int(round(warmup_s * rate)), signal[0])
-            channels[name] = np.concatenate([warm, signal])
-    simulator = simulator if simulator is not None else Simulator(string, law, output_dt=dt)
-    top_input = None
-    if drive == "measured":
-        warm = np.full(int(round(warmup_s * rate)), top[0])
-        top_input = np.concatenate([warm, top])
-    result = simulator.run(omega, warmup_s + duration, dict(values), top_speed=top_input,
-                           channels=channels, input_dt=dt)
-    keep = result.time >= warmup_s - 1e-9
-    sim_time = result.time[keep] - warmup_s
-    sim_speed = result.bit_speed[keep]
+    run = simulate_record(data, law, values, string,
+                          ["top_drive"] if drive == "measured" else [], warmup_s=warmup_s,
+                          simulator=simulator)
+    omega = run.omega
+    sim_time = run.time - time[0]
+    sim_speed = run.bit_speed
     # The measured speed carries sensor noise around zero in stick: the stick threshold is the
     # record's own (five noise levels), for both series so they are judged alike.
     threshold = max(float(stick_threshold(speed)), 0.05)
@@ -274,7 +255,9 @@ def dynamic_comparison(
             errors[key] = math.nan
     finite = [abs(v) for k, v in errors.items() if math.isfinite(v) and k != "min_speed_rad_s"]
     f_measured, p_measured = _spectrum(speed, rate)
-    f_simulated, p_simulated = _spectrum(sim_speed, 1.0 / float(np.median(np.diff(sim_time))))
+    f_simulated, p_simulated = _spectrum(sim_speed, rate)
+    top = fill_gaps(frame["top_speed_rad_s"].to_numpy(dtype=float),
+                    data.valid_for("top_speed_rad_s") if isinstance(data, Measurements) else None)
     return {
         "drive": drive,
         "omega_rad_s": omega,
@@ -287,27 +270,3 @@ def dynamic_comparison(
                     "simulated": (f_simulated, p_simulated)},
         "simulated_series": (sim_time, sim_speed),
     }
-
-
-def top_drive_effect(data: Measurements | pd.DataFrame, law: BitRockLaw,
-                     values: Mapping[str, float], string: Any) -> dict[str, Any]:
-    """Score the dynamic ``top_drive`` effect: cycle statistics with a constant vs measured drive.
-
-    Returns the two comparisons and ``improvement`` = 1 - error(measured) / error(constant) of
-    the mean absolute relative error of the cycle statistics. This is a dynamic-level score, not
-    a cross-validated law-level one; the diagnosis reports it separately.
-    """
-    from drillid.simulate.runner import Simulator
-
-    frame = data.frame if isinstance(data, Measurements) else data
-    rate = 1.0 / float(np.median(np.diff(frame["time_s"].to_numpy(dtype=float))))
-    simulator = Simulator(string, law, output_dt=1.0 / rate)
-    constant = dynamic_comparison(data, law, values, string, drive="constant",
-                                  simulator=simulator)
-    measured = dynamic_comparison(data, law, values, string, drive="measured",
-                                  simulator=simulator)
-    before, after = constant["mean_abs_relative_error"], measured["mean_abs_relative_error"]
-    improvement = 1.0 - after / before if before and math.isfinite(before) else math.nan
-    return {"constant": constant, "measured": measured, "improvement": improvement,
-            "relative_top_speed_variation": constant["top_speed_std_rad_s"]
-            / constant["omega_rad_s"]}

@@ -63,6 +63,7 @@ __all__ = [
     "correlation_time",
     "cross_validate",
     "required_folds",
+    "significance",
 ]
 
 #: Default number of contiguous blocks.
@@ -183,6 +184,8 @@ class CVScore:
         Fitted parameters of every fold.
     full
         The fit on every usable sample.
+    fold_converged
+        Whether Ipopt converged on each fold's fit (an unconverged fit keeps its best point).
     """
 
     fold_mse: np.ndarray
@@ -191,6 +194,12 @@ class CVScore:
     full: FitOutcome
     fit_rmse_Nm: float
     residual: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
+    fold_converged: list[bool] = field(default_factory=list)
+
+    @property
+    def converged(self) -> bool:
+        """Every fit of this score (the full one and each fold's) converged."""
+        return bool(self.full.success and all(self.fold_converged))
 
     @property
     def cv_mse(self) -> float:
@@ -228,7 +237,7 @@ def cross_validate(problem: WeightedLawProblem, folds: Sequence[Fold],
         full = problem.solve(starts)
     measured = problem.measured
     fit_residual = measured - problem.predict(full.z)
-    fold_mse, counts, values = [], [], []
+    fold_mse, counts, values, converged = [], [], [], []
     for fold in folds:
         outcome = problem.solve([full.z], weights=fold.train.astype(float), fold=True)
         predicted = problem.predict(outcome.z)
@@ -236,17 +245,27 @@ def cross_validate(problem: WeightedLawProblem, folds: Sequence[Fold],
         fold_mse.append(float(np.mean(error**2)))
         counts.append(int(fold.test.sum()))
         values.append(outcome.values)
+        converged.append(bool(outcome.success))
     return CVScore(np.array(fold_mse), np.array(counts), values, full,
-                   float(np.sqrt(np.mean(fit_residual**2))), fit_residual)
+                   float(np.sqrt(np.mean(fit_residual**2))), fit_residual, converged)
 
 
-def compare_scores(base: CVScore, candidate: CVScore,
-                   threshold: float = IMPROVEMENT_THRESHOLD) -> dict[str, float | int | bool]:
-    """Improvement of ``candidate`` over ``base`` and the significance rule (module docstring)."""
-    if base.fold_mse.shape != candidate.fold_mse.shape:
+def significance(base_fold_mse: np.ndarray, candidate_fold_mse: np.ndarray,
+                 counts: np.ndarray | None = None,
+                 threshold: float = IMPROVEMENT_THRESHOLD) -> dict[str, float | int | bool]:
+    """The significance rule (module docstring) on per-fold mean-square errors.
+
+    ``counts`` weights the folds in the pooled improvement (test samples per fold; equal
+    weights when None). Shared by the law level (torque errors) and the dynamic level
+    (:mod:`drillid.diagnose.dynamic`, slow-speed errors).
+    """
+    base = np.asarray(base_fold_mse, dtype=float)
+    candidate = np.asarray(candidate_fold_mse, dtype=float)
+    if base.shape != candidate.shape:
         raise ConfigError("the two scores were computed on different folds")
-    improvement = 1.0 - candidate.cv_mse / base.cv_mse
-    per_fold = 1.0 - candidate.fold_mse / base.fold_mse
+    weights = np.ones_like(base) if counts is None else np.asarray(counts, dtype=float)
+    improvement = 1.0 - np.sum(weights * candidate) / np.sum(weights * base)
+    per_fold = 1.0 - candidate / base
     improved = int(np.sum(per_fold > threshold))
     n_folds = int(per_fold.size)
     return {
@@ -257,3 +276,11 @@ def compare_scores(base: CVScore, candidate: CVScore,
         "folds_required": required_folds(n_folds),
         "significant": bool(improvement > threshold and improved >= required_folds(n_folds)),
     }
+
+
+def compare_scores(base: CVScore, candidate: CVScore,
+                   threshold: float = IMPROVEMENT_THRESHOLD) -> dict[str, float | int | bool]:
+    """Improvement of ``candidate`` over ``base`` and the significance rule (module docstring)."""
+    if not np.array_equal(base.fold_counts, candidate.fold_counts):
+        raise ConfigError("the two scores were computed on different folds")
+    return significance(base.fold_mse, candidate.fold_mse, base.fold_counts, threshold)

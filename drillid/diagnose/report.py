@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import inspect
 import logging
 import math
+import re
+import sys
+from collections.abc import Sequence
 from typing import Any
 
 from drillid.model.effects import get_effect
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["add_command", "compare_markdown", "diagnosis_markdown", "steps_markdown"]
+__all__ = ["add_command", "compare_markdown", "diagnosis_markdown", "figure_markdown",
+           "steps_markdown"]
 
 
 def add_command(data: str, effects: list[str], verdict: str) -> str:
@@ -18,6 +23,19 @@ def add_command(data: str, effects: list[str], verdict: str) -> str:
     listed = ",".join([e for e in effects if e != "hysteresis"] + [verdict])
     law = "paper" if "hysteresis" in effects else "base"
     return f"drillid calibrate {data} --law {law} --effects {listed} --out calibrated.toml"
+
+
+def physics_section(effect: Any) -> str:
+    """The "Physics" section of an effect module's docstring (empty when it has none).
+
+    The whole section is kept, equations included: its first paragraph often ends with a colon
+    that introduces the equation.
+    """
+    module = sys.modules.get(type(effect).__module__)
+    text = inspect.cleandoc(module.__doc__ or "") if module is not None else ""
+    match = re.search(r"^Physics\n-+\n(.*?)(?=^\S[^\n]*\n-{3,}\n|\Z)", text,
+                      flags=re.MULTILINE | re.DOTALL)
+    return match.group(1).strip() if match else ""
 
 
 def _number(value: Any, digits: int = 4) -> str:
@@ -46,12 +64,41 @@ def compare_markdown(metrics: dict[str, Any], sentences: list[str], label: str,
     return "\n".join(lines) + "\n"
 
 
-def diagnosis_markdown(result: dict[str, Any], data: str, figures: list[str]) -> str:
-    """Report of one diagnosis: table of candidates, the verdict's physics and its command."""
+def figure_markdown(figures: Sequence[str | tuple[str, str]]) -> list[str]:
+    """Markdown lines of figures: a bare path, or ``(path, caption)`` (alt text and caption)."""
+    lines: list[str] = []
+    for figure in figures:
+        if isinstance(figure, str):
+            lines += [f"![]({figure})", ""]
+        else:
+            path, caption = figure
+            # Brackets would end the alt text early; the caption below keeps them.
+            alt = caption.split(":")[0].replace("[", "(").replace("]", ")")
+            lines += [f"![{alt}]({path})", "", f"*{caption}*", ""]
+    return lines
+
+
+def diagnosis_markdown(result: dict[str, Any], data: str,
+                       figures: Sequence[str | tuple[str, str]], level: int = 1) -> str:
+    """Report of one diagnosis: table of candidates, the verdict's physics and its command.
+
+    Parameters
+    ----------
+    result
+        ``Diagnosis.to_dict()``.
+    data
+        How the record is named (in the title and the command that adds the verdict).
+    figures
+        Paths relative to the report, or ``(path, caption)`` pairs.
+    level
+        Heading level of the title (2 when the page is a section of a larger report).
+    """
     model = result["model"]
     base = result["baseline"]
     cv = result["cross_validation"]
-    lines = [f"# Diagnosis of {model['law']} on {data}", "",
+    title = "#" * level
+    section = "#" * (level + 1)
+    lines = [f"{title} Diagnosis of {model['law']} on {data}", "",
              f"Baseline: cross-validated RMSE {_number(base['cv_rmse_Nm'])} N m (in-sample "
              f"{_number(base['fit_rmse_Nm'])} N m), {cv['n_folds']} contiguous blocks with a "
              f"{cv['gap_s']:.3g}-s gap, {cv['n_samples_used']} samples fitted.", "",
@@ -74,22 +121,21 @@ def diagnosis_markdown(result: dict[str, Any], data: str, figures: list[str]) ->
     else:
         effect = get_effect(verdict)
         winner = next(c for c in result["candidates"] if c["effect"] == verdict)
-        doc = (type(effect).__module__ and __import__(type(effect).__module__,
-                                                      fromlist=["x"]).__doc__) or ""
-        physics = doc.split("Physics\n-------\n", 1)[-1].split("\n\n")[0] if doc else ""
+        physics = physics_section(effect)
         lines += [f"**Verdict: {verdict}** - {effect.summary}.", "",
                   physics.strip(), "",
                   "Fitted: " + ", ".join(f"{k} = {_number(v)}"
                                         for k, v in winner["parameters"].items()) + ".", "",
                   "Add it:", "", "```bash", add_command(data, model["effects"], verdict), "```",
                   ""]
-    lines += ["## Every candidate", ""]
+    lines += [f"{section} Every candidate", ""]
     lines += [f"- **{c['effect']}**: {c['explanation']}" for c in result["candidates"]]
     if result.get("not_scored"):
         lines += ["", "Not scored:", ""]
         lines += [f"- {k}: {v}" for k, v in result["not_scored"].items()]
-    lines += ["", "## Figures", ""] + [f"![]({f})" for f in figures]
-    return "\n".join(lines) + "\n"
+    if figures:
+        lines += ["", f"{section} Figures", ""] + figure_markdown(figures)
+    return "\n".join(lines).rstrip("\n") + "\n"
 
 
 def steps_markdown(auto: dict[str, Any], figure: str | None = None) -> str:

@@ -17,7 +17,9 @@ Hooks, applied in this order by :class:`drillid.model.law.BitRockLaw`:
 4. :meth:`Effect.torque_scale` multiplies the total torque (rock strength, weight on bit).
 
 An effect with ``level = "dynamic"`` acts on the string rather than the law (the measured top
-speed driving the string); it has no law hooks and is applied by the simulation.
+speed driving the string); it has no law hooks and is applied by the simulation through one
+hook of its own: :meth:`Effect.simulation_inputs` names the ``Simulator.run`` inputs it sets
+from a record's channels.
 """
 
 from __future__ import annotations
@@ -136,6 +138,15 @@ class Effect:
 
     def torque_scale(self, inputs: LawInputs, p: Mapping[str, Any]) -> Any:
         return 1.0
+
+    def simulation_inputs(self, signals: Mapping[str, Any]) -> dict[str, Any]:
+        """Dynamic-level hook: ``Simulator.run`` keyword inputs this effect sets from a record.
+
+        ``signals`` maps canonical column names (those in :attr:`requires`) to gap-free numpy
+        arrays on the record's time grid; the result maps ``Simulator.run`` keywords (e.g.
+        ``top_speed``) to arrays on the same grid. Law-level effects set nothing.
+        """
+        return {}
 
     def __repr__(self) -> str:
         return f"<effect {self.name}>"

@@ -36,3 +36,6 @@ class TopDrive(Effect):
     )
     level = "dynamic"
     requires = ("top_speed_rad_s",)
+
+    def simulation_inputs(self, signals):
+        return {"top_speed": signals["top_speed_rad_s"]}

@@ -1,0 +1,271 @@
+"""Dynamic-level diagnosis: does an effect on the string's drive make simulations follow the data?
+
+A dynamic-level effect (``top_drive``: the measured top speed, not a constant Omega, drives the
+string) changes how the string is driven, not the bit-rock law, so the law-level
+cross-validation of :mod:`drillid.diagnose.candidates` is blind to it by construction. It is
+scored here on simulations of the string over the record, with the law calibrated on the record.
+
+What is compared
+----------------
+Stick-slip cycles cannot be matched sample by sample: their phase is set by the start of the
+simulation and by eta, which the simulation does not know. The *slow* bit speed can: its
+centred moving average over :data:`SLOW_WINDOW_PERIODS` dominant periods of the measured bit
+speed averages the cycles out and leaves how fast the bit turns on average, which over many
+cycles is how fast the top drive turns it. A varying drive moves the slow speed; a simulation
+driven by a constant Omega cannot follow that, one driven by the measured top speed can.
+
+For each contiguous block of the diagnosis (the test blocks of its folds) the mean-square
+difference between the measured and the simulated slow speed is computed twice: with the
+model's drive (the dynamic effects it has already) and with the candidate added. The law-level
+significance rule (:func:`drillid.diagnose.crossval.significance`) is applied to these block
+errors: the candidate must remove more than the threshold of the pooled error and improve most
+blocks by more than the threshold. The first and last half window are left out (the moving
+average is one-sided there). Nothing is fitted at this level (``top_drive`` has no parameters),
+so there is no training set to hold out.
+
+Identifiability
+---------------
+An effect that changes the simulated slow speed by less than :data:`INERT_FRACTION` of Omega
+(RMS over the record) does nothing on these data, e.g. a top speed that is constant up to its
+sensor noise: it is reported as not identifiable, whatever the block errors say.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from drillid.data.checks import fill_gaps
+from drillid.data.load import Measurements
+from drillid.diagnose.crossval import IMPROVEMENT_THRESHOLD, significance
+from drillid.errors import ConfigError, DataError
+from drillid.model.effects import get_effect
+from drillid.model.law import BitRockLaw
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["INERT_FRACTION", "SLOW_WINDOW_PERIODS", "RecordSimulation", "dominant_period",
+           "score_dynamic_effect", "simulate_record", "slow_speed"]
+
+#: Width of the slow-speed moving average, in dominant periods of the measured bit speed.
+SLOW_WINDOW_PERIODS = 3.0
+#: An effect moving the simulated slow speed by less than this fraction of Omega (RMS) is inert.
+INERT_FRACTION = 1e-3
+#: Simulated time before the record starts, at the record's first inputs [s].
+DEFAULT_WARMUP_S = 100.0
+#: Band searched for the dominant stick-slip frequency [Hz].
+_PERIOD_BAND_HZ = (0.02, 5.0)
+
+
+@dataclass
+class RecordSimulation:
+    """A deterministic simulation of the string over a record's span.
+
+    Attributes
+    ----------
+    time
+        The record's time grid [s] (its own origin).
+    bit_speed
+        Simulated bit speed on that grid [rad/s].
+    omega
+        The constant top speed of the runs without a top-speed input: the record's mean [rad/s].
+    effects
+        Dynamic-level effects applied.
+    """
+
+    time: np.ndarray
+    bit_speed: np.ndarray
+    omega: float
+    effects: tuple[str, ...]
+
+
+def _frame_and_validity(data: Measurements | pd.DataFrame):
+    if isinstance(data, Measurements):
+        return data.frame, data.valid_for
+    if isinstance(data, pd.DataFrame):
+        return data, lambda name: np.isfinite(data[name].to_numpy(dtype=float))
+    raise DataError(
+        f"expected drillid.data.Measurements or a pandas DataFrame, got {type(data).__name__}; "
+        "load files with drillid.data.load_measurements"
+    )
+
+
+def record_signals(data: Measurements | pd.DataFrame,
+                   names: Sequence[str]) -> dict[str, np.ndarray]:
+    """Gap-free channels of the record (masked and non-finite samples interpolated)."""
+    frame, valid_for = _frame_and_validity(data)
+    missing = [name for name in names if name not in frame.columns]
+    if missing:
+        raise DataError(
+            f"the dynamic level needs column(s) {', '.join(missing)}, which the data lacks (it "
+            f"has: {', '.join(map(str, frame.columns))}); map them with --columns"
+        )
+    return {name: fill_gaps(frame[name].to_numpy(dtype=float), valid_for(name))
+            for name in names}
+
+
+def simulate_record(data: Measurements | pd.DataFrame, law: BitRockLaw,
+                    values: Mapping[str, float], string: Any, effects: Sequence[str] = (), *,
+                    warmup_s: float = DEFAULT_WARMUP_S, simulator: Any | None = None
+                    ) -> RecordSimulation:
+    """Simulate the string over the record with the law and the given dynamic-level effects.
+
+    The law's channels (weight on bit...) are fed from the record; each dynamic effect sets its
+    ``Simulator.run`` inputs through :meth:`~drillid.model.effects.base.Effect.simulation_inputs`.
+    Without such an input the string turns at the record's mean top speed. Every input holds its
+    first value during the warm-up.
+
+    Raises
+    ------
+    ConfigError
+        For an effect that is not dynamic-level, or two effects setting the same input.
+    DataError
+        For a record without a top-speed channel (the operating point) or a missing column.
+    SimulationError
+        When the simulation fails (the calibrated law may drive it unstable).
+    """
+    from drillid.simulate.runner import Simulator
+
+    frame, _ = _frame_and_validity(data)
+    time = frame["time_s"].to_numpy(dtype=float)
+    if time.size < 3:
+        raise DataError("the record is too short to simulate (fewer than 3 samples)")
+    dt = float(np.median(np.diff(time)))
+    inputs: dict[str, np.ndarray] = {}
+    for name in effects:
+        effect = get_effect(name)
+        if effect.level != "dynamic":
+            raise ConfigError(f"{name!r} is a law-level effect; simulate it through the law")
+        for key, signal in effect.simulation_inputs(record_signals(data, effect.requires)).items():
+            if key in inputs:
+                raise ConfigError(f"effects {list(effects)} set the simulation input {key!r} "
+                                  "twice; use one of them")
+            inputs[key] = np.asarray(signal, dtype=float)
+    omega = float(np.mean(record_signals(data, ["top_speed_rad_s"])["top_speed_rad_s"]))
+    if not (math.isfinite(omega) and omega > 0):
+        raise DataError(f"the mean top speed is {omega:g} rad/s; the string must turn forwards")
+    channels = record_signals(data, law.channels) if law.channels else {}
+    warm = int(round(warmup_s / dt))
+
+    def with_warmup(signal: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.full(warm, signal[0]), signal])
+
+    simulator = simulator if simulator is not None else Simulator(string, law, output_dt=dt)
+    duration = warm * dt + float(time[-1] - time[0])
+    result = simulator.run(
+        omega, duration, dict(values),
+        channels={k: with_warmup(v) for k, v in channels.items()} or None,
+        input_dt=dt, **{k: with_warmup(v) for k, v in inputs.items()},
+    )
+    speed = np.interp(time - time[0] + warm * dt, result.time, result.bit_speed)
+    return RecordSimulation(time, speed, omega, tuple(effects))
+
+
+def dominant_period(speed: np.ndarray, rate_hz: float) -> float:
+    """Period [s] of the strongest line of the bit speed's spectrum (Welch, 64-s segments)."""
+    from scipy.signal import welch
+
+    segment = int(min(speed.size, round(64.0 * rate_hz)))
+    frequency, density = welch(speed - speed.mean(), fs=rate_hz, nperseg=segment)
+    band = (frequency >= _PERIOD_BAND_HZ[0]) & (frequency <= _PERIOD_BAND_HZ[1])
+    if not band.any() or not np.any(density[band] > 0):
+        raise DataError("the bit speed has no oscillation between 0.02 and 5 Hz to average over")
+    return float(1.0 / frequency[band][np.argmax(density[band])])
+
+
+def slow_speed(speed: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average over ``window`` samples (NaN where the window is incomplete)."""
+    return pd.Series(speed).rolling(window, center=True).mean().to_numpy()
+
+
+def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitRockLaw,
+                         values: Mapping[str, float], string: Any,
+                         blocks: Sequence[tuple[float, float]],
+                         threshold: float = IMPROVEMENT_THRESHOLD,
+                         simulator: Any | None = None) -> dict[str, Any]:
+    """Score the dynamic-level effect ``name`` against the model's own drive (module docstring).
+
+    Parameters
+    ----------
+    name
+        A dynamic-level effect not in ``law`` yet.
+    data
+        The record (bit speed, top speed and the law's channels).
+    law, values
+        The calibrated law (its dynamic effects are the drive of the comparison run).
+    string
+        The :class:`~drillid.model.string.StringDescription` of the string that made the record.
+    blocks
+        ``(start_s, end_s)`` of each block, in the record's time.
+    threshold
+        The significance threshold.
+    simulator
+        A :class:`~drillid.simulate.runner.Simulator` for ``law`` (reused for both runs).
+
+    Returns
+    -------
+    dict
+        ``improvement``, the rule's fields (``fold_improvements``, ``folds_improved``...),
+        ``significant``, ``identifiable`` with ``reasons``, and ``details`` (window, block
+        errors, the effect's RMS change of the slow speed).
+    """
+    from drillid.simulate.runner import Simulator
+
+    if name in law.effect_names:
+        raise ConfigError(f"{name!r} is already in the model {law.label}")
+    drive = [e for e in law.effect_names if get_effect(e).level == "dynamic"]
+    frame, _ = _frame_and_validity(data)
+    time = frame["time_s"].to_numpy(dtype=float)
+    rate = 1.0 / float(np.median(np.diff(time)))
+    simulator = simulator if simulator is not None else Simulator(string, law,
+                                                                  output_dt=1.0 / rate)
+    without = simulate_record(data, law, values, string, drive, simulator=simulator)
+    with_effect = simulate_record(data, law, values, string, [*drive, name], simulator=simulator)
+    measured = record_signals(data, ["bit_speed_rad_s"])["bit_speed_rad_s"]
+    period = dominant_period(measured, rate)
+    window = max(3, int(round(SLOW_WINDOW_PERIODS * period * rate)))
+    slow = {"measured": slow_speed(measured, window),
+            "without": slow_speed(without.bit_speed, window),
+            "with": slow_speed(with_effect.bit_speed, window)}
+    complete = np.isfinite(slow["measured"])
+    errors = {"without": [], "with": []}
+    counts = []
+    for start, end in blocks:
+        inside = complete & (time >= start) & (time <= end)
+        if inside.sum() < 2:
+            raise DataError(
+                f"block {start:g}-{end:g} s has no sample with a complete {window / rate:.3g}-s "
+                "slow-speed window; use a longer record or fewer folds"
+            )
+        counts.append(int(inside.sum()))
+        for key in errors:
+            errors[key].append(float(np.mean((slow[key][inside] - slow["measured"][inside])**2)))
+    rule = significance(np.array(errors["without"]), np.array(errors["with"]),
+                        np.array(counts), threshold)
+    change = float(np.sqrt(np.mean((slow["with"][complete] - slow["without"][complete])**2)))
+    reasons = []
+    if change < INERT_FRACTION * without.omega:
+        reasons.append(
+            f"it changes the simulated slow bit speed by {change:.2g} rad/s RMS, less than "
+            f"{INERT_FRACTION:.1%} of Omega: it does nothing on these data")
+    return {
+        **rule,
+        "identifiable": not reasons,
+        "reasons": reasons,
+        "details": {
+            "score": "mean-square error of the slow bit speed (simulated vs measured)",
+            "window_s": window / rate,
+            "dominant_period_s": period,
+            "omega_rad_s": without.omega,
+            "block_rms_without_rad_s": np.sqrt(errors["without"]).tolist(),
+            "block_rms_with_rad_s": np.sqrt(errors["with"]).tolist(),
+            "slow_speed_change_rms_rad_s": change,
+            "drive_without": drive or ["constant"],
+        },
+    }
