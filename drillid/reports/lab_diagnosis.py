@@ -70,9 +70,10 @@ def write_report(data_dir: Path | None = None, docs_dir: Path | None = None,
         f"{LAB_OPTIONS['fit_rate_hz']:g} samples/s. Start: the base law (Eq. 11) *without* "
         "hysteresis. Each step scores every applicable effect by cross-validation over "
         "contiguous time blocks and adds the best one that is significant and identifiable "
-        "(see [diagnosis.md](diagnosis.md)). The top-speed channel (glitchy) is not used: "
-        "`top_drive` is a dynamic-level effect and this rig's string is not the field string, "
-        "so it is not scored here.", "",
+        "(see [diagnosis.md](diagnosis.md)). `top_drive` is not scored: it is scored on "
+        "simulations of the string that made the record (`--string`), and no description of "
+        "this rig's string (geometry, inertia, damping) comes with the record; the rig is not "
+        "the field string.", "",
         f"Ipopt converged on every fit of {len(scored) - unconverged} of the {len(scored)} "
         "models scored (each model is fitted on the whole record and on every fold)"
         + ("." if not unconverged else "; the others keep the best point found and say so "
