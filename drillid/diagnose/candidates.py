@@ -69,10 +69,9 @@ from drillid.diagnose.fitting import (
     FitOutcome,
     WeightedLawProblem,
     default_fixed,
-    guess_values,
 )
 from drillid.errors import ConfigError, DataError, DrillidError, FitError
-from drillid.identify.lawfit import PreparedData, prepare_data
+from drillid.identify.lawfit import PreparedData, prepare_data, starting_values
 from drillid.model.effects import available_effects, get_effect
 from drillid.model.law import BitRockLaw
 
@@ -370,7 +369,7 @@ class Diagnosis:
         base = None
         if self.values is not None:
             base = {k: v for k, v in self.values.items() if k in law.parameters.names}
-        return guess_values(law, prepared, fixed, base)
+        return starting_values(law, prepared, fixed, base)
 
     # ------------------------------------------------------------------ scoring
     def _score(self, law: BitRockLaw, parent: Mapping[str, float] | None,
@@ -379,7 +378,7 @@ class Diagnosis:
         prepared = self.data_
         frame = prepared.frame[prepared.used]
         fixed = default_fixed(law, frame)
-        first = guess_values(law, prepared, fixed, parent)
+        first = starting_values(law, prepared, fixed, parent)
         starts: list[dict[str, float] | np.ndarray] = [first]
         if parent is not None:
             # A second start with the new effect's free parameters near their "off" value (or

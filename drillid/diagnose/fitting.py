@@ -33,7 +33,7 @@ from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FitOutcome", "WeightedLawProblem", "default_fixed", "guess_values"]
+__all__ = ["FitOutcome", "WeightedLawProblem", "default_fixed"]
 
 
 @dataclass
@@ -76,40 +76,6 @@ def default_fixed(law: BitRockLaw, data_frame) -> dict[str, float]:
         for name in names:
             fixed[prefix + name] = float(guessed[name])
     return fixed
-
-
-def guess_values(law: BitRockLaw, prepared: PreparedData, fixed: Mapping[str, float],
-                 base: Mapping[str, float] | None = None) -> dict[str, float]:
-    """Starting values: defaults, effect guesses, then ``base`` (e.g. a fitted parent model).
-
-    Without ``base``, ``beta2`` is set to ``3 / median |a|`` (so the switch ``tanh(beta2 a)``
-    acts over the record's accelerations) and ``b0`` to the least-squares torque scale (the law
-    is linear in ``b0``), as :meth:`LawFit.guess` does.
-    """
-    used = prepared.used
-    values = law.parameters.defaults()
-    frame = prepared.frame[used]
-    for effect in law.effects:
-        for name, value in effect.guess(frame).items():
-            values[effect.parameter_prefix() + name] = float(value)
-    if base is None and "beta2" in values:
-        typical = float(np.median(np.abs(prepared.acceleration[used])))
-        if typical > 0:
-            parameter = law.parameters["beta2"]
-            values["beta2"] = float(np.clip(3.0 / typical, parameter.lower, parameter.upper))
-    if base is not None:
-        values.update({k: float(v) for k, v in base.items() if k in values})
-    values.update({k: float(v) for k, v in fixed.items()})
-    if base is None:
-        unit = law.evaluate(prepared.speed[used], prepared.acceleration[used],
-                            {**values, "b0": -1.0}, prepared.time[used],
-                            {c: v[used] for c, v in prepared.channels.items()})
-        denominator = float(np.dot(unit, unit))
-        if denominator > 0 and math.isfinite(denominator):
-            parameter = law.parameters["b0"]
-            b0 = -float(np.dot(unit, prepared.torque[used])) / denominator
-            values["b0"] = float(np.clip(b0, parameter.lower, parameter.upper))
-    return values
 
 
 class WeightedLawProblem:

@@ -235,6 +235,54 @@ def prepare_data(
 
 
 # ---------------------------------------------------------------------------------- fit
+def least_squares_b0(law: BitRockLaw, prepared: PreparedData,
+                     values: Mapping[str, float]) -> float:
+    """The ``b0`` that fits the usable torque best with every other parameter at ``values``.
+
+    The law is linear in ``b0``, so this is a closed-form least-squares scale; it follows the
+    record's torque level whether that is 3 N m (lab rig) or 10 kN m (field). Clipped to the
+    bounds; the default when the law's shape vanishes on the samples.
+    """
+    used = prepared.used
+    unit = law.evaluate(prepared.speed[used], prepared.acceleration[used],
+                        {**values, "b0": -1.0}, prepared.time[used],
+                        {c: v[used] for c, v in prepared.channels.items()})
+    denominator = float(np.dot(unit, unit))
+    if denominator <= 0 or not math.isfinite(denominator):
+        return law.parameters["b0"].default
+    b0 = -float(np.dot(unit, prepared.torque[used])) / denominator
+    lower, upper = law.parameters["b0"].lower, law.parameters["b0"].upper
+    return float(np.clip(b0, lower, upper))
+
+
+def starting_values(law: BitRockLaw, prepared: PreparedData,
+                    fixed: Mapping[str, float] | None = None,
+                    base: Mapping[str, float] | None = None) -> dict[str, float]:
+    """Starting values of a law fit: defaults, effect guesses, ``base``, then ``fixed``.
+
+    Without ``base`` two parameters are guessed from the data: ``beta2 = 3 / median |a|`` (so
+    the switch ``tanh(beta2 a)`` acts over the record's accelerations) and ``b0`` by
+    :func:`least_squares_b0`. ``base`` (e.g. a fitted parent model) replaces the defaults and
+    nothing is re-guessed. Effects supply their own guesses (:meth:`Effect.guess`).
+    """
+    used = prepared.used
+    values = law.parameters.defaults()
+    for effect in law.effects:
+        for name, value in effect.guess(prepared.frame[used]).items():
+            values[effect.parameter_prefix() + name] = float(value)
+    if base is None and "beta2" in values:
+        typical = float(np.median(np.abs(prepared.acceleration[used])))
+        if typical > 0:
+            parameter = law.parameters["beta2"]
+            values["beta2"] = float(np.clip(3.0 / typical, parameter.lower, parameter.upper))
+    if base is not None:
+        values.update({k: float(v) for k, v in base.items() if k in values})
+    values.update({k: float(v) for k, v in (fixed or {}).items()})
+    if base is None:
+        values["b0"] = least_squares_b0(law, prepared, values)
+    return values
+
+
 class LawFit:
     """Least-squares fit of a bit-rock law to torque-on-bit samples, with Ipopt via CasADi.
 
@@ -405,14 +453,7 @@ class LawFit:
 
     # ------------------------------------------------------------------ guess
     def guess(self, data: Measurements | pd.DataFrame | PreparedData) -> dict[str, float]:
-        """Data-driven starting values.
-
-        ``b0`` is the least-squares torque scale with the other parameters at their defaults
-        (the law is linear in ``b0``), so it follows the data's torque level whether that is
-        3 N m (lab rig) or 10 kN m (field). ``beta2`` is set so that ``tanh(beta2 a)`` switches
-        over the typical acceleration of the record, ``3 / median |a|``. Effects supply their
-        own (:meth:`Effect.guess`).
-        """
+        """Data-driven starting values (:func:`starting_values` with this fit's ``fixed``)."""
         law = self._law()
         prepared = data if isinstance(data, PreparedData) else self._prepare(law, data)
         used = prepared.used
@@ -421,31 +462,7 @@ class LawFit:
                 f"only {int(used.sum())} samples are in slip and usable; the law cannot be "
                 "fitted (check the stick threshold, the masks, or use a longer record)"
             )
-        values = law.parameters.defaults()
-        for effect in law.effects:
-            for name, value in effect.guess(prepared.frame[used]).items():
-                values[effect.parameter_prefix() + name] = float(value)
-        if "beta2" in values:
-            typical = float(np.median(np.abs(prepared.acceleration[used])))
-            if typical > 0:
-                lower, upper = law.parameters["beta2"].lower, law.parameters["beta2"].upper
-                values["beta2"] = float(np.clip(3.0 / typical, lower, upper))
-        values.update(self.fixed if self.fixed is not None else {})
-        values["b0"] = self._torque_scale(law, prepared, values)
-        return values
-
-    @staticmethod
-    def _torque_scale(law: BitRockLaw, prepared: PreparedData, values: dict[str, float]) -> float:
-        used = prepared.used
-        unit = law.evaluate(prepared.speed[used], prepared.acceleration[used],
-                            {**values, "b0": -1.0}, prepared.time[used],
-                            {c: v[used] for c, v in prepared.channels.items()})
-        denominator = float(np.dot(unit, unit))
-        if denominator <= 0 or not math.isfinite(denominator):
-            return law.parameters["b0"].default
-        b0 = -float(np.dot(unit, prepared.torque[used])) / denominator
-        lower, upper = law.parameters["b0"].lower, law.parameters["b0"].upper
-        return float(np.clip(b0, lower, upper))
+        return starting_values(law, prepared, self.fixed)
 
     def _prepare(self, law: BitRockLaw, data, mask=None) -> PreparedData:
         return prepare_data(
@@ -671,7 +688,7 @@ class LawFit:
                     raise ConfigError(f"start values name unknown parameter(s) {unknown}")
                 values = {**self.guess(prepared), **dict(given), **fixed}
                 if "b0" not in given and "b0" not in fixed:
-                    values["b0"] = self._torque_scale(law, prepared, values)
+                    values["b0"] = least_squares_b0(law, prepared, values)
                 starts.append(values)
             if not starts:
                 raise ConfigError("starts is an empty list; give at least one start")
@@ -698,7 +715,7 @@ class LawFit:
                 values["b4"], values["b5"] = sorted((values["b4"], values["b5"]))
                 values["b5"] = max(values["b5"], values["b4"] + 0.1)
             if "b0" not in fixed:
-                values["b0"] = self._torque_scale(law, prepared, values)
+                values["b0"] = least_squares_b0(law, prepared, values)
             starts.append(values)
         return starts
 
