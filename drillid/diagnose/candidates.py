@@ -307,7 +307,13 @@ class Diagnosis:
     gap_s_ : float
     data_ : PreparedData
     scores_ : dict
-        ``CVScore`` by model (``"baseline"`` and each effect).
+        ``CVScore`` by model (``"baseline"`` and each effect; a dynamic-level effect leaves the
+        law, hence its score, as the baseline's).
+    problems_ : dict
+        The fitted ``WeightedLawProblem`` by law-level model.
+    dynamic_series_ : dict
+        For each scored dynamic-level effect, the slow bit speed series it was scored on
+        (:func:`drillid.diagnose.dynamic.score_dynamic_effect`, ``series``).
     """
 
     def __init__(self, law: str | BitRockLaw = "paper", values: Mapping[str, float] | None = None,
@@ -443,6 +449,7 @@ class Diagnosis:
         self.folds_ = block_folds(time_used, self.n_folds, gap, span=span)
         base_score = cross_validate(problem, self.folds_, starts, full=full)
         self.scores_ = {"baseline": base_score}
+        self.dynamic_series_ = {}
         self.problems_ = {"baseline": problem}
         base_values = base_score.full.values
         self.baseline_ = {
@@ -539,6 +546,7 @@ class Diagnosis:
         # The law is unchanged, so its law-level score is the baseline's; the next model
         # version of --auto starts from it.
         self.scores_[name] = base_score
+        self.dynamic_series_[name] = result.pop("series")
         details = result["details"]
         text = (f"adding {name} ({effect.summary}) removes {result['improvement']:.1%} of the "
                 f"mean-square error of the slow bit speed (moving average over "

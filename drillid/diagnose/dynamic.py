@@ -212,8 +212,10 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
     -------
     dict
         ``improvement``, the rule's fields (``fold_improvements``, ``folds_improved``...),
-        ``significant``, ``identifiable`` with ``reasons``, and ``details`` (window, block
-        errors, the effect's RMS change of the slow speed).
+        ``significant``, ``identifiable`` with ``reasons``, ``details`` (window, block errors,
+        the effect's RMS change of the slow speed) and ``series`` (numpy arrays: ``time`` and
+        the slow speeds ``measured``, ``without``, ``with``, NaN where the window is
+        incomplete; for figures, not for JSON).
     """
     from drillid.simulate.runner import Simulator
 
@@ -268,4 +270,5 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
             "slow_speed_change_rms_rad_s": change,
             "drive_without": drive or ["constant"],
         },
+        "series": {"time": time, **slow},
     }

@@ -196,8 +196,14 @@ def candidates_figure(result: Mapping[str, Any], path: str | Path, title: str = 
             columns.append((candidate["effect"], f"{candidate['effect']}\nfit failed", np.nan,
                             [], "rejected"))
             continue
-        label = (f"{candidate['effect']}\n{candidate['improvement']:+.1%} MSE removed\n"
-                 f"{folds_text} folds improved")
+        if candidate.get("level") == "dynamic":
+            # Scored on the simulated slow bit speed, not on torque: the law (and its torque
+            # error, drawn here) is the baseline's.
+            label = (f"{candidate['effect']} (dynamic)\n{candidate['improvement']:+.1%} of the "
+                     f"slow-speed MSE\n{folds_text} blocks improved")
+        else:
+            label = (f"{candidate['effect']}\n{candidate['improvement']:+.1%} MSE removed\n"
+                     f"{folds_text} folds improved")
         columns.append((candidate["effect"], label, rmse, list(candidate["fold_rmse_Nm"]),
                         _status(candidate, verdict)))
     figure, ax = plt.subplots(figsize=(max(7.5, 1.7 * len(columns) + 4.0), 5.0))
@@ -376,4 +382,44 @@ def residual_time_figure(time: np.ndarray, residuals: Mapping[str, np.ndarray],
     axes[-1, 0].set_xlabel("time [s]")
     if title:
         figure.suptitle(title)
+    return save_figure(figure, path, dpi=110)
+
+
+def slow_speed_figure(series: Mapping[str, np.ndarray], path: str | Path,
+                      blocks: Sequence[tuple[float, float]] = (), effect: str = "",
+                      title: str = "") -> Path:
+    """Measured and simulated slow bit speed of a dynamic-level candidate, blocks shaded.
+
+    Parameters
+    ----------
+    series
+        ``time`` and the slow speeds ``measured``, ``without`` and ``with`` [rad/s] (the
+        ``series`` of :func:`drillid.diagnose.dynamic.score_dynamic_effect`).
+    path
+        PNG file to write.
+    blocks
+        ``(start_s, end_s)`` of each block the score compares, shaded alternately.
+    effect
+        The candidate's name (legend).
+    title
+        Figure title.
+    """
+    missing = [k for k in ("time", "measured", "without", "with") if k not in series]
+    if missing:
+        raise ConfigError(f"slow_speed_figure needs series {', '.join(missing)}")
+    time = np.asarray(series["time"], dtype=float)
+    _check_lengths(time, {k: np.asarray(series[k]) for k in ("measured", "without", "with")})
+    figure, ax = plt.subplots(figsize=(11, 3.6))
+    for k, (start, end) in enumerate(blocks):
+        ax.axvspan(start, end, color="0.88" if k % 2 == 0 else "0.96", zorder=0)
+    ax.plot(time, series["measured"], color="black", lw=1.6, label="measured")
+    ax.plot(time, series["without"], color="tab:blue", lw=1.2, ls="--",
+            label="simulated, the model's drive")
+    ax.plot(time, series["with"], color="tab:green", lw=1.2,
+            label=f"simulated, with {effect}" if effect else "simulated, with the effect")
+    ax.set(xlabel="time [s]", ylabel="slow bit speed [rad/s]")
+    ax.set_title(title or "slow bit speed (moving average over three stick-slip periods)",
+                 fontsize=10)
+    ax.legend(fontsize=8, loc="best")
+    figure.tight_layout()
     return save_figure(figure, path, dpi=110)

@@ -14,6 +14,9 @@ into three figures and a Markdown page (:func:`drillid.diagnose.report.diagnosis
 ``residual_time.png``
     Measured minus model against time for the same models, a binned mean so trends show, and
     the cross-validation test blocks shaded with each block's test RMSE.
+``dynamic_<effect>.png``
+    For each dynamic-level candidate scored (``--string``): the slow bit speed, measured and
+    simulated with and without the effect, over the blocks it was scored on.
 
 Every model drawn is the fit on the whole record that the diagnosis scored
 (``Diagnosis.scores_[name].full``), evaluated by its own ``WeightedLawProblem`` at the fitted
@@ -39,6 +42,7 @@ from drillid.plots.diagnose import (
     candidates_figure,
     error_by_version,
     residual_time_figure,
+    slow_speed_figure,
     torque_speed_figure,
 )
 
@@ -87,7 +91,9 @@ def _check_diagnosis(diagnosis: object) -> Diagnosis:
 def model_torques(diagnosis: Diagnosis) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """Full-record model torque at the fitted samples and fold test RMSE, by model label."""
     baseline = diagnosis.problems_["baseline"]
-    names = ["baseline"] + ([diagnosis.verdict_] if diagnosis.verdict_ else [])
+    # A dynamic-level verdict leaves the law unchanged: only law-level models are drawn here.
+    names = ["baseline"] + ([diagnosis.verdict_] if diagnosis.verdict_ in diagnosis.problems_
+                            else [])
     torques: dict[str, np.ndarray] = {}
     folds: dict[str, np.ndarray] = {}
     for name in names:
@@ -160,6 +166,16 @@ def diagnosis_figures(diagnosis: Diagnosis, report_dir: str | PathLike[str],
         f"shows as a drift of the mean); shaded: the {len(diagnosis.folds_)} cross-validation "
         "test blocks, each with its test RMSE. The axes end at 1.3 times the 99.5th percentile "
         "of |residual|, so a few points may be off them.")))
+    for name, series in diagnosis.dynamic_series_.items():
+        path = slow_speed_figure(series, folder / f"dynamic_{name}.png",
+                                 blocks=[(f.start_s, f.end_s) for f in diagnosis.folds_],
+                                 effect=name, title=f"{name}: slow bit speed, measured and "
+                                 "simulated with the calibrated law")
+        figures.append((path.name, (
+            f"Dynamic level, {name}: the bit speed averaged over three stick-slip periods, "
+            "measured and simulated over the record with the calibrated law, with the model's "
+            f"drive and with {name}; shaded: the blocks the score compares (the law-level "
+            "cross-validation blocks).")))
     logger.info("wrote %d diagnosis figures to %s", len(figures), folder)
     return figures
 

@@ -102,14 +102,20 @@ def test_cli_scores_top_drive_only_with_a_string(driven, tmp_path: Path) -> None
     driven.frame.to_csv(record, index=False)
     args = ["diagnose", str(record), "--law", "paper", "--effects", "top_drive,viscous",
             "--folds", "4"]
-    out = tmp_path / "with.json"
+    out, report = tmp_path / "with.json", tmp_path / "report"
     result = CliRunner().invoke(cli, [*args, "--string", str(synth.FIELD_STRING),
-                                      "--json", str(out)])
+                                      "--json", str(out), "--report", str(report)])
     assert result.exit_code == 0, result.output
     payload = json.loads(out.read_text())
     assert payload["verdict"] == "top_drive"
     best = payload["candidates"][0]
     assert best["level"] == "dynamic" and best["significant"] and best["identifiable"]
+    # The report draws the slow speeds the verdict was scored on, and no torque model for it
+    # (the law is unchanged).
+    page = (report / "diagnosis.md").read_text()
+    assert "dynamic_top_drive.png" in page
+    assert (report / "dynamic_top_drive.png").stat().st_size > 20_000
+    assert "**Verdict: top_drive**" in page
     out = tmp_path / "without.json"
     result = CliRunner().invoke(cli, [*args, "--json", str(out)])
     assert result.exit_code == 0, result.output
