@@ -48,6 +48,7 @@ def calibrate_file(
     fixed: dict[str, float] | None = None,
     starts: int = 4,
     psd: bool = True,
+    min_cycles: int = 3,
 ) -> dict[str, Any]:
     """Load, fit law and PSD; return the pieces (used by the CLI and the lab report)."""
     from drillid import __version__
@@ -62,7 +63,7 @@ def calibrate_file(
         load_effect_file(path)
     structure = BitRockLaw.named(law, effects)  # clear errors for unknown law or effect
     measurements = load_measurements(data, columns, time_window=window, resample_hz=resample_hz,
-                                     nan_policy="mask")
+                                     nan_policy="mask", min_cycles=min_cycles)
     fit = LawFit(structure, fixed=fixed, starts=starts, target=target, uncertainty=uncertainty,
                  lowpass_hz=lowpass_hz).fit(measurements)
     psd_fit, psd_error = None, None
@@ -195,6 +196,10 @@ def parameter_table(result: dict[str, Any]) -> str:
 @click.option("--fix", "fix", default=None,
               help="Parameters held fixed, e.g. 'b1=938,beta2=10.6' (default: b1 fixed).")
 @click.option("--starts", type=int, default=4, show_default=True, help="Number of starts.")
+@click.option("--min-cycles", "min_cycles", type=click.IntRange(min=0), default=3,
+              show_default=True,
+              help="Complete stick-slip cycles the record must hold (0: no check, for records "
+                   "without full stick; the slip-sample fit does not need cycles).")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="Parameter file to write (TOML, read by simulate, sweep, ...).")
 @click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path),
@@ -203,7 +208,8 @@ def parameter_table(result: dict[str, Any]) -> str:
               default=None, help="Write a JSON summary here.")
 @reports_errors
 def calibrate(data, columns, law_name, effects, effect_files, string_path, window, resample_hz,
-              lowpass_hz, target, uncertainty, fix, starts, out, report_dir, json_path):
+              lowpass_hz, target, uncertainty, fix, starts, min_cycles, out, report_dir,
+              json_path):
     """Calibrate the bit-rock law (and the PSD of eta) on the measurement file DATA."""
     from drillid.cli.common import parse_range
 
@@ -216,6 +222,7 @@ def calibrate(data, columns, law_name, effects, effect_files, string_path, windo
         data, columns=columns, law=law_name, effects=effect_names, effect_files=effect_files,
         string=string_path, window=span, resample_hz=resample_hz, lowpass_hz=lowpass_hz,
         target=target, uncertainty=uncertainty, fixed=_parse_fixed(fix), starts=starts,
+        min_cycles=min_cycles,
     )
     result["parameters"].write(out)
     if json_path is not None:

@@ -129,7 +129,8 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
     verdict = payload["verdict"]
     click.echo(f"verdict: {verdict}")
     if verdict:
-        click.echo("add it: " + add_command(str(data), payload["model"]["effects"], verdict))
+        click.echo("add it: " + add_command(str(data), payload["model"]["effects"], verdict,
+                                            None if string_path is None else str(string_path)))
     if report_dir is not None:
         from drillid.reports.diagnosis import write_diagnosis_report
 

@@ -409,7 +409,8 @@ def load_measurements(
                 f"too few stick-slip cycles: found {len(cycles)} complete cycle(s) (slip onset to "
                 f"next slip onset, stick threshold {phases.threshold_rad_s:.3g} rad/s), "
                 f"min_cycles = {min_cycles}. Use a longer record or time window, or lower "
-                "min_cycles (0 disables the check) if the record has no stick-slip"
+                "min_cycles (0 disables the check; `--min-cycles 0` on the command line) if the "
+                "record has no stick-slip"
             )
         _note(
             report,

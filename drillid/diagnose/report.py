@@ -18,11 +18,29 @@ __all__ = ["add_command", "compare_markdown", "diagnosis_markdown", "figure_mark
            "steps_markdown"]
 
 
-def add_command(data: str, effects: list[str], verdict: str) -> str:
-    """The exact command that recalibrates the model with ``verdict`` added."""
-    listed = ",".join([e for e in effects if e != "hysteresis"] + [verdict])
+def add_command(data: str, effects: list[str], verdict: str,
+                string: str | None = None) -> str:
+    """The exact command that recalibrates the model with ``verdict`` added.
+
+    A dynamic-level verdict (``top_drive``) does not change the law: the command recalibrates
+    the law as it is and then simulates the string driven by the measured top speed
+    (``drillid compare``'s dynamic level, whose default drive is the measured one).
+    """
+    dynamic = get_effect(verdict).level == "dynamic"
+    # Calibration fits the law: dynamic-level effects of the model are not among its effects.
+    own = [e for e in effects if e != "hysteresis" and get_effect(e).level == "law"]
+    own += [] if dynamic else [verdict]
     law = "paper" if "hysteresis" in effects else "base"
-    return f"drillid calibrate {data} --law {law} --effects {listed} --out calibrated.toml"
+    command = f"drillid calibrate {data} --law {law}"
+    if own:
+        command += f" --effects {','.join(own)}"
+    # The diagnosis accepts records without complete stick-slip cycles; so must the command.
+    command += " --min-cycles 0 --out calibrated.toml"
+    if dynamic:
+        command += f" && drillid compare {data} --params calibrated.toml"
+        if string is not None:
+            command += f" --string {string}"
+    return command
 
 
 def physics_section(effect: Any) -> str:

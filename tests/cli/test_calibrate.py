@@ -109,3 +109,24 @@ def test_real_lab_record_mat_and_csv_agree(lab_data_dir):
         assert -3.0 < fit.params_["b0"] < 0.0  # lab scale, not the field's -3478
     for name in csv.free_:
         assert mat.params_[name] == pytest.approx(csv.params_[name], rel=1e-5)
+
+
+def test_records_without_full_stick_calibrate_with_min_cycles_zero(tmp_path):
+    """The paper's printed law never fully sticks: the default check refuses such a record and
+    says how to accept it; ``--min-cycles 0`` (what ``drillid diagnose`` prints) fits it."""
+    from drillid import synth
+
+    path = tmp_path / "no_stick.csv"
+    synth.generate(duration=120.0, seed=2).frame.to_csv(path, index=False)
+    refused = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(tmp_path / "a.toml"),
+                                       "--starts", "1"])
+    assert refused.exit_code == 2
+    assert "too few stick-slip cycles" in refused.output and "--min-cycles 0" in refused.output
+    out = tmp_path / "b.toml"
+    accepted = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(out), "--starts",
+                                        "1", "--min-cycles", "0"])
+    assert accepted.exit_code == 0, accepted.output
+    assert ModelParameters.read(out).values["b0"] == pytest.approx(-3478.0, rel=0.3)
+    negative = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(out),
+                                        "--min-cycles", "-1"])
+    assert negative.exit_code == 2 and "--min-cycles" in negative.output

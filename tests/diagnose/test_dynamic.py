@@ -150,3 +150,18 @@ def test_dynamic_comparison_of_the_true_model_matches_the_cycles(driven, simulat
     assert abs(result["relative_errors"]["peak_speed_rad_s"]) < 0.05, result["relative_errors"]
     with pytest.raises(ConfigError, match="drive must be"):
         dynamic_comparison(driven.frame, LAW, driven.values, STRING, drive="wrong")
+
+
+def test_add_command_for_law_and_dynamic_verdicts() -> None:
+    from drillid.diagnose.report import add_command
+
+    assert add_command("r.csv", ["hysteresis"], "stiction") == (
+        "drillid calibrate r.csv --law paper --effects stiction --min-cycles 0 --out "
+        "calibrated.toml")
+    # A dynamic verdict leaves the law as it is and drives the simulation by the top speed.
+    assert add_command("r.csv", ["hysteresis"], "top_drive", "s.toml") == (
+        "drillid calibrate r.csv --law paper --min-cycles 0 --out calibrated.toml && drillid "
+        "compare r.csv --params calibrated.toml --string s.toml")
+    assert add_command("r.csv", ["top_drive"], "stiction") == (
+        "drillid calibrate r.csv --law base --effects stiction --min-cycles 0 --out "
+        "calibrated.toml")
