@@ -93,10 +93,11 @@ ZERO_SIGMAS = 2.0
 #: Default rate the usable samples are thinned to before fitting [Hz].
 FIT_RATE_HZ = 25.0
 #: Ipopt iteration caps of the full fits and of the warm-started fold fits. Measured on the real
-#: lab record (``drillid diagnose-lab-report``, 4 steps, 5 folds): with caps of 150 and 60, 118
-#: fits stopped at the cap and the rejected candidates' scores were distorted (viscous at step
-#: 0: -12.1 % instead of 0.0 %); with 3000 and 1000 every fit converged, the verdicts and the
-#: steps' errors were unchanged to four digits, and the run took 164 s instead of 88 s.
+#: lab record (``drillid -v diagnose-lab-report``, 4 steps, 5 folds): with caps of 150 and 60
+#: (drillid up to 21f2ec8), 118 fits logged "did not converge" and rejected candidates' scores
+#: were distorted (viscous at step 0: -12.1 % instead of 0.0 %); with 3000 and 1000 every fit
+#: converges (the page says so), the verdicts and the steps' errors are unchanged to four
+#: digits, and the run takes about 100 s instead of 88 s.
 MAX_ITER = 3000
 FOLD_MAX_ITER = 1000
 

@@ -31,12 +31,12 @@ IDENTIFIABLE = ["stiction", "rock_drift", "rock_drift_depth", "wob_coupling", "s
 
 #: Hidden truths stronger than the generator's default, with the reason. At 5x the paper's eta
 #: the default 60-ms lag is invisible to any detector: realigning the torque channel by the
-#: *true* lag removes less than 0.01 % of the refitted paper law's cross-validated mean-square
-#: error (asserted by test_a_60ms_lag_under_strong_noise_is_below_what_exact_realignment_can_see).
-#: 150 ms (a trailing 0.3-s average on the torque channel alone) is the shortest lag tried (60,
-#: 100, 150, 200 ms) whose exact realignment removes more than the 2 % threshold (5 % at seed
-#: 11); the diagnosis names it on seeds 11, 21 and 31 (4 of 5 folds each), with a first-order
-#: lag estimate of 0.09-0.12 s (biased low: see drillid.model.effects.sensor_lag, Validity).
+#: *true* lag removes less than 0.2 % of the refitted paper law's cross-validated mean-square
+#: error, while for 150 ms (a trailing 0.3-s average on the torque channel alone) it removes
+#: more than the 2 % threshold (both asserted by
+#: test_exact_realignment_bounds_what_any_detector_can_see_at_5x_eta). The suite hides 150 ms
+#: there; its first-order estimate is biased low (asserted below; see
+#: drillid.model.effects.sensor_lag, Validity).
 STRONGER = {("sensor_lag", 5.0): {"tau": 0.15}}
 
 
@@ -66,6 +66,10 @@ def test_hidden_effect_is_the_verdict_and_error_falls(hidden: str, eta_scale: fl
     assert best["folds_improved"] >= best["folds_required"]
     if best["level"] == "law":
         assert best["cv_rmse_Nm"] < diagnosis.baseline_["cv_rmse_Nm"]
+    if hidden == "sensor_lag":
+        # The first-order lag (w - tau a) underestimates the true lag, by less than half.
+        tau = (truth or synth.HIDDEN_TRUTH["sensor_lag"])["tau"]
+        assert 0.5 * tau < best["parameters"]["lag_tau"] < tau, best["parameters"]
     else:
         rms = best["dynamic"]
         assert np.all(np.array(rms["block_rms_with_rad_s"])
@@ -73,18 +77,24 @@ def test_hidden_effect_is_the_verdict_and_error_falls(hidden: str, eta_scale: fl
 
 
 @pytest.mark.slow
-def test_a_60ms_lag_under_strong_noise_is_below_what_exact_realignment_can_see() -> None:
-    """The default lag at 5x eta: no detector could name it, and the diagnosis does not."""
-    tau = synth.HIDDEN_TRUTH["sensor_lag"]["tau"]
-    frame = _record("sensor_lag", 5.0, seed=11)
+@pytest.mark.parametrize("tau", [synth.HIDDEN_TRUTH["sensor_lag"]["tau"],
+                                 STRONGER[("sensor_lag", 5.0)]["tau"]])
+def test_exact_realignment_bounds_what_any_detector_can_see_at_5x_eta(tau: float) -> None:
+    """Realigning the torque channel by the *true* lag is the best any lag model can do: at 5x
+    eta it removes almost nothing for 60 ms (and the diagnosis claims nothing), more than the
+    threshold for 150 ms (the lag the suite hides there)."""
+    frame = _record("sensor_lag", 5.0, seed=11, hidden_values={"tau": tau})
     aligned = frame.copy()
     time = frame["time_s"].to_numpy()
-    # Undo the lag with the generator's true tau: the torque at t was recorded at t + tau.
+    # Undo the lag: the torque at t was recorded at t + tau.
     aligned["torque_on_bit_Nm"] = np.interp(time + tau, time,
                                             frame["torque_on_bit_Nm"].to_numpy())
     lagged = Diagnosis("paper", effects=[]).fit(frame).baseline_["cv_rmse_Nm"]
     exact = Diagnosis("paper", effects=[]).fit(aligned).baseline_["cv_rmse_Nm"]
     removable = 1.0 - (exact / lagged) ** 2
+    if tau > 0.1:
+        assert removable > IMPROVEMENT_THRESHOLD, removable
+        return
     assert removable < 0.1 * IMPROVEMENT_THRESHOLD, removable
     diagnosis = _diagnose(frame, effects=["sensor_lag", "stiction", "viscous"])
     assert diagnosis.verdict_ is None, diagnosis.to_dict()["candidates"]

@@ -31,8 +31,8 @@ paper's law ``w_max`` = 26 rad/s and ``j_max`` = 59 rad/s^3, so ``tau`` up to ab
 with a stiction peak the break-away from stick is sharper (``j_max`` = 550 rad/s^3) and the
 bound drops to about 30 ms. Longer delays should be corrected in the data (shift the
 channel) before fitting. Beyond the bound the effect still detects a lag but underestimates it:
-a hidden 150-ms lag at 5 times the paper's eta is fitted as 0.09-0.12 s (300-s records, seeds
-11, 21, 31 of ``tests/diagnose/test_hidden_effects.py``).
+hidden lags of 60 ms (paper's eta) and 150 ms (5 times it) come out between half the true
+value and the true value (asserted in ``tests/diagnose/test_hidden_effects.py``).
 
 ``tau > 0``: torque lags speed; ``tau < 0``: speed lags torque.
 
