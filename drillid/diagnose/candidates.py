@@ -92,14 +92,6 @@ SAME_COORDINATE = 0.999
 ZERO_SIGMAS = 2.0
 #: Default rate the usable samples are thinned to before fitting [Hz].
 FIT_RATE_HZ = 25.0
-#: Ipopt iteration caps of the full fits and of the warm-started fold fits. Measured on the real
-#: lab record (``drillid -v diagnose-lab-report``, 4 steps, 5 folds): with caps of 150 and 60
-#: (drillid up to 21f2ec8), 118 fits logged "did not converge" and rejected candidates' scores
-#: were distorted (viscous at step 0: -12.1 % instead of 0.0 %); with 3000 and 1000 every fit
-#: converges (the page says so), the verdicts and the steps' errors are unchanged to four
-#: digits, and the run takes about 100 s instead of 88 s.
-MAX_ITER = 3000
-FOLD_MAX_ITER = 1000
 
 
 def _columns_of(data: Measurements | pd.DataFrame) -> pd.DataFrame:
@@ -398,8 +390,7 @@ class Diagnosis:
                     off = 0.0 if p.lower <= 0.0 <= p.upper else p.default
                     second[p.name] = off + 0.1 * (p.default - off)
             starts.append(second)
-        problem = WeightedLawProblem(law, prepared, fixed, scale_values=first,
-                                     max_iter=MAX_ITER, fold_max_iter=FOLD_MAX_ITER)
+        problem = WeightedLawProblem(law, prepared, fixed, scale_values=first)
         full = problem.solve(starts[:1])
         if len(starts) > 1 and (not full.success or self._on_bound(problem, full)):
             full = problem.solve(starts)

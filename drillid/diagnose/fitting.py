@@ -33,7 +33,16 @@ from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FitOutcome", "WeightedLawProblem", "default_fixed"]
+__all__ = ["FOLD_MAX_ITER", "MAX_ITER", "FitOutcome", "WeightedLawProblem", "default_fixed"]
+
+#: Ipopt iteration caps of the full fits and of the warm-started fold fits. Measured on the real
+#: lab record (``drillid -v diagnose-lab-report``, 4 steps, 5 folds): with caps of 150 and 60
+#: (drillid up to 21f2ec8), 118 fits logged "did not converge" and rejected candidates' scores
+#: were distorted (viscous at step 0: -12.1 % instead of 0.0 %); with 3000 and 1000 every fit
+#: converges (the page says so), the verdicts and the steps' errors are unchanged to four
+#: digits, and the run takes about 100 s instead of 88 s.
+MAX_ITER = 3000
+FOLD_MAX_ITER = 1000
 
 
 @dataclass
@@ -103,8 +112,8 @@ class WeightedLawProblem:
     """
 
     def __init__(self, law: BitRockLaw, prepared: PreparedData, fixed: Mapping[str, float],
-                 scale_values: Mapping[str, float] | None = None, max_iter: int = 150,
-                 tol: float = 1e-8, fold_max_iter: int = 60) -> None:
+                 scale_values: Mapping[str, float] | None = None, max_iter: int = MAX_ITER,
+                 tol: float = 1e-8, fold_max_iter: int = FOLD_MAX_ITER) -> None:
         self.law = law
         self.prepared = prepared
         self.max_iter = int(max_iter)
