@@ -66,14 +66,14 @@ def test_hidden_effect_is_the_verdict_and_error_falls(hidden: str, eta_scale: fl
     assert best["folds_improved"] >= best["folds_required"]
     if best["level"] == "law":
         assert best["cv_rmse_Nm"] < diagnosis.baseline_["cv_rmse_Nm"]
-    if hidden == "sensor_lag":
-        # The first-order lag (w - tau a) underestimates the true lag, by less than half.
-        tau = (truth or synth.HIDDEN_TRUTH["sensor_lag"])["tau"]
-        assert 0.5 * tau < best["parameters"]["lag_tau"] < tau, best["parameters"]
     else:
         rms = best["dynamic"]
         assert np.all(np.array(rms["block_rms_with_rad_s"])
                       < np.array(rms["block_rms_without_rad_s"]))
+    if hidden == "sensor_lag":
+        # The first-order lag (w - tau a) underestimates the true lag, by less than half.
+        tau = (truth or synth.HIDDEN_TRUTH["sensor_lag"])["tau"]
+        assert 0.5 * tau < best["parameters"]["lag_tau"] < tau, best["parameters"]
 
 
 @pytest.mark.slow
