@@ -38,6 +38,31 @@ def string_option(default: Path | None = DEFAULT_STRING,
     return _file_option("--string", "string_path", default, help, exists)
 
 
+def parse_smoothing(text: str) -> str | float | None:
+    """``--smoothing``: ``auto``, ``none`` or a Savitzky-Golay window in seconds."""
+    value = text.strip().lower()
+    if value in ("auto", "none"):
+        return None if value == "none" else "auto"
+    try:
+        seconds = float(value)
+    except ValueError:
+        raise click.BadParameter(f"{text!r}: give auto, none or a window in seconds (e.g. 0.4)",
+                                 param_hint="--smoothing") from None
+    if not (seconds > 0 and seconds < 60):
+        raise click.BadParameter(f"{text!r}: the window must be a positive time in seconds",
+                                 param_hint="--smoothing")
+    return seconds
+
+
+def smoothing_option() -> Callable:
+    """The ``--smoothing auto|none|SECONDS`` option (passed as ``smoothing``)."""
+    return click.option(
+        "--smoothing", "smoothing", default="auto", show_default=True,
+        callback=lambda _context, _param, value: parse_smoothing(value),
+        help="Speed smoothing and acceleration estimate: auto (a Savitzky-Golay window chosen "
+             "from the record by the fit), none (speed as given), or a window in seconds.")
+
+
 class DrillidCommandError(click.ClickException):
     """A library error shown to the user as one message (exit code 2)."""
 

@@ -10,6 +10,7 @@ from drillid.cli.common import (
     DEFAULT_STRING,
     params_option,
     reports_errors,
+    smoothing_option,
     string_option,
     write_json,
 )
@@ -24,6 +25,7 @@ from drillid.cli.common import (
 @click.option("--window", default=None, help="Time window START:STOP [s].")
 @click.option("--lowpass", "lowpass_hz", type=float, default=None,
               help="Zero-phase low-pass of speed and torque [Hz].")
+@smoothing_option()
 @string_option(default=None, help="String file for the dynamic level (default: the field "
                                    "string; use --no-dynamic for a record of another rig).")
 @click.option("--dynamic/--no-dynamic", default=True, show_default=True,
@@ -39,7 +41,7 @@ from drillid.cli.common import (
 def compare(data: Path, params: Path, after_params: Path | None, columns: str | None,
             window: str | None, lowpass_hz: float | None, string_path: Path | None,
             dynamic: bool, predictions_path: Path | None, report_dir: Path | None,
-            json_path: Path | None) -> None:
+            json_path: Path | None, smoothing: str | float | None = "auto") -> None:
     """Compare a calibrated model with DATA at the law and dynamic levels."""
     from drillid.cli.diagnose import load_record
     from drillid.diagnose.compare import compare_law, dynamic_comparison
@@ -48,7 +50,8 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
 
     parameters = ModelParameters.read(params)
     record = load_record(data, columns, window)
-    comparison = compare_law(record, parameters.law, parameters.values, lowpass_hz=lowpass_hz)
+    comparison = compare_law(record, parameters.law, parameters.values, lowpass_hz=lowpass_hz,
+                             smoothing=smoothing)
     maps = residual_maps(comparison, parameters.psd)
     sentences = summarize(maps)
     metrics = {k: v for k, v in comparison.metrics.items() if k != "refit_values"}
@@ -62,7 +65,8 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
     after = None
     if after_params is not None:
         second = ModelParameters.read(after_params)
-        after = compare_law(record, second.law, second.values, lowpass_hz=lowpass_hz)
+        after = compare_law(record, second.law, second.values, lowpass_hz=lowpass_hz,
+                            smoothing=smoothing)
         payload["after"] = {"model": second.law.label,
                             **{k: v for k, v in after.metrics.items() if k != "refit_values"}}
         click.echo(f"after ({second.law.label}): RMSE {after.metrics['rmse_Nm']:.4g} N m, "

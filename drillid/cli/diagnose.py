@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import reports_errors, string_option, write_json
+from drillid.cli.common import reports_errors, smoothing_option, string_option, write_json
 
 
 def load_record(data: Path, columns: str | None, window: str | None = None,
@@ -63,6 +63,7 @@ def starting_model(params: Path | None, law_name: str | None):
               help="Resample onto a uniform grid at this rate [Hz].")
 @click.option("--lowpass", "lowpass_hz", type=float, default=None,
               help="Zero-phase low-pass of speed and torque [Hz] (the UFRJ authors use 10).")
+@smoothing_option()
 @click.option("--folds", "n_folds", type=int, default=5, show_default=True,
               help="Contiguous time blocks of the cross-validation.")
 @click.option("--gap", "gap_s", type=float, default=None,
@@ -84,7 +85,8 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
              effect_files: tuple[Path, ...], columns: str | None, window: str | None,
              resample_hz: float | None, lowpass_hz: float | None, n_folds: int,
              gap_s: float | None, string_path: Path | None, threshold: float, auto: bool,
-             json_path: Path, report_dir: Path | None) -> None:
+             json_path: Path, report_dir: Path | None,
+             smoothing: str | float | None = "auto") -> None:
     """Score every applicable effect missing from the model by blocked cross-validation."""
     from drillid.diagnose.auto import AutoDiagnosis
     from drillid.diagnose.candidates import Diagnosis
@@ -99,7 +101,7 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
     law, values = starting_model(params, law_name)
     record = load_record(data, columns, window, resample_hz)
     options = {"n_folds": n_folds, "threshold": threshold, "lowpass_hz": lowpass_hz,
-               "progress": True}
+               "progress": True, "smoothing": smoothing}
     if string_path is not None:
         from drillid.model.string import StringDescription
 

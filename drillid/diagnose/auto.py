@@ -98,6 +98,7 @@ class AutoDiagnosis:
         values = self.values
         steps: list[AutoStep] = []
         diagnoses: list[Diagnosis] = []
+        self.options = dict(self.options)
         gap = self.options.pop("gap_s", None)
         effects = list(self.effects) if self.effects is not None else None
         for _ in range(self.max_steps + 1):
@@ -106,6 +107,9 @@ class AutoDiagnosis:
             diagnosis = Diagnosis(law, values=values, effects=remaining, gap_s=gap,
                                   **self.options).fit(data)
             gap = diagnosis.gap_s_  # keep the first step's gap for comparable versions
+            if diagnosis.smoothing_.window_s is not None:
+                # ... and its smoothing: every version is scored on the same samples.
+                self.options["smoothing"] = diagnosis.smoothing_.window_s
             report = diagnosis.to_dict()
             step = AutoStep(law.label, law.effect_names, diagnosis.baseline_["cv_rmse_Nm"],
                             diagnosis.baseline_["fold_rmse_Nm"],

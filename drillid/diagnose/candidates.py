@@ -18,25 +18,30 @@ without a string they are reported as *not scored*.
 
 Identifiability (:func:`identifiability`)
 -----------------------------------------
-Evaluated on the fit with the effect over the whole record. An effect is **not identifiable**
-from these data when any of these holds (the explanation says which):
+Two questions are kept apart: is the *effect* present, and is each of *its parameters*
+separately determined. Presence is decided by the cross-validated error (the significance rule
+of :mod:`drillid.diagnose.crossval`). Evaluated on the fit with the effect over the whole
+record, the effect is then **vetoed** (not identifiable) only when
 
-* a parameter of the effect correlates above :data:`CORRELATION_LIMIT` = 0.99 with the
-  other parameters: the multiple correlation ``R`` of its column of the Jacobian ``J`` (the
-  torque's sensitivity to it) with the columns of all other parameters. ``R > 0.99`` means the
-  curvature ``J^T J`` is near-singular *along the effect's parameter* (``1 - R^2`` is the
-  Schur complement relative to its diagonal): some change of the law's own parameters
-  reproduces the effect. This does not depend on the noise level, only on the shapes, and
-  degeneracies among the base law's own parameters (e.g. ``b0`` and ``b2`` when ``b4 -> 0``)
-  do not count against the effect. A parameter whose sensitivity is below
-  :data:`SENSITIVITY_FLOOR` of the effect's largest (the sharpness of a switch saturated on
-  every sample, for instance) is listed as *undetermined* and left out of this test; when every
-  parameter is so, the effect is not identifiable;
-* a parameter of the effect sits on a bound (the effect is switched off, or wants to be larger
-  than physics allows);
-* its strength is indistinguishable from zero: for every effect parameter whose range contains
-  zero (the effect's "off" value), ``|value| < 2 x`` its delete-a-block jackknife standard
-  error over the folds (which includes the residual autocorrelation).
+* **the base law can absorb it**: its torque sensitivities lie in the span of the other
+  parameters' (measured in the normalised fit coordinates of :mod:`drillid.identify.problem`,
+  where the law's amplitudes are separate coordinates). The number is ``R``, the cosine of the
+  largest principal angle between the span of the effect's columns of the Jacobian and the span
+  of all other columns: even the change of torque the effect makes that the law's own
+  parameters can least reproduce is reproduced to ``R``. ``R > 0.99``
+  (:data:`drillid.identify.policy.CORRELATION_LIMIT`) vetoes: some change of the law's own
+  shape does what the effect does (a viscous term ``c w`` at the bit is such a case). ``R`` is a
+  property of the subspaces, so a trade-off *among the effect's own parameters* (``beta1`` and
+  ``beta2`` when the fitted switch is slow and only ``beta1 beta2`` is determined) leaves it
+  unchanged: such trade-offs are reported in ``notes`` ("fix beta2 or report beta1 beta2"),
+  and the verdict stands. Degeneracies among the base law's own parameters do not count either;
+* **the effect is off**: every parameter whose range contains zero (its "off" value) is within
+  :data:`ZERO_SIGMAS` delete-a-block jackknife standard errors of zero, or sits on that bound;
+* the torque depends on none of its parameters on these data.
+
+A parameter of the effect on another bound (a switch that wants to be sharper than its bound)
+is a note, not a veto. A parameter whose sensitivity is below :data:`SENSITIVITY_FLOOR` of the
+effect's largest is listed as *undetermined* (a note).
 
 The effect's ``confounded_with`` text is quoted in every explanation.
 """
@@ -65,27 +70,22 @@ from drillid.diagnose.crossval import (
     cross_validate,
     required_folds,
 )
-from drillid.diagnose.fitting import (
-    FitOutcome,
-    WeightedLawProblem,
-    default_fixed,
-)
+from drillid.diagnose.fitting import FitOutcome, WeightedLawProblem
 from drillid.errors import ConfigError, DataError, DrillidError, FitError
 from drillid.identify.lawfit import PreparedData, prepare_data, starting_values
+from drillid.identify.policy import CONDITION_LIMIT, CORRELATION_LIMIT, bound_side, held_fixed
+from drillid.identify.preprocessing import prepare_smoothed
 from drillid.model.effects import available_effects, get_effect
 from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CORRELATION_LIMIT", "Diagnosis", "applicable_effects", "identifiability"]
+__all__ = ["CONDITION_LIMIT", "CORRELATION_LIMIT", "Diagnosis", "absorption",
+           "applicable_effects", "identifiability"]
 
-#: Correlation above which two parameters are reported as not separable.
-CORRELATION_LIMIT = 0.99
 #: A parameter whose torque sensitivity (normalised units) is below this fraction of the
 #: effect's largest is "undetermined by these data" and left out of the correlation test.
 SENSITIVITY_FLOOR = 1e-3
-#: Condition number of the normalised curvature above which a fit is near-singular.
-CONDITION_LIMIT = 1e10
 #: |corr(depth, time)| above which depth and time are the same coordinate.
 SAME_COORDINATE = 0.999
 #: Strength below this many jackknife standard errors is indistinguishable from zero.
@@ -172,81 +172,123 @@ def applicable_effects(law: BitRockLaw, data: Measurements | pd.DataFrame,
     return offered, skipped
 
 
+def _basis(matrix: np.ndarray, tolerance: float = 1e-10) -> np.ndarray:
+    """Orthonormal basis of the column span of ``matrix``: directions whose singular value is
+    above ``tolerance`` times the largest (SVD)."""
+    if matrix.shape[1] == 0:
+        return np.zeros((matrix.shape[0], 0))
+    u, singular, _ = np.linalg.svd(matrix, full_matrices=False)
+    if singular.size == 0 or singular[0] == 0:
+        return np.zeros((matrix.shape[0], 0))
+    rank = int(np.sum(singular > tolerance * singular[0]))
+    return u[:, :rank]
+
+
+#: Directions of an effect's span weaker than this fraction of its strongest are left out of
+#: :func:`absorption`: a near-exact trade-off among the effect's own parameters leaves a
+#: direction that the data barely see, and whether the base law reproduces it says nothing
+#: about the effect.
+EFFECT_DIRECTION_FLOOR = 1e-3
+
+
+def absorption(jacobian: np.ndarray, own: Sequence[int]) -> float:
+    """``R``: how well the other columns of ``jacobian`` reproduce the span of columns ``own``.
+
+    The cosine of the largest principal angle between the two spans (1: every change the
+    effect makes is a change the other parameters can make; 0: some change is orthogonal to
+    all of theirs). Invariant to any reparameterisation within either group.
+    """
+    others = [j for j in range(jacobian.shape[1]) if j not in set(own)]
+    effect_basis = _basis(jacobian[:, list(own)], EFFECT_DIRECTION_FLOOR)
+    other_basis = _basis(jacobian[:, others])
+    if effect_basis.shape[1] == 0:
+        return 1.0
+    if other_basis.shape[1] == 0:
+        return 0.0
+    cosines = np.linalg.svd(effect_basis.T @ other_basis, compute_uv=False)
+    if cosines.size < effect_basis.shape[1]:
+        return 0.0  # more effect directions than other parameters: some are outside
+    return float(np.clip(np.min(cosines), 0.0, 1.0))
+
+
 def identifiability(problem: WeightedLawProblem, score: CVScore, effect_name: str,
                     improvement: float) -> tuple[bool, list[str], dict[str, Any]]:
-    """Identifiability checks of ``effect_name`` on its full fit (module docstring).
+    """Identifiability of ``effect_name`` on its full fit (module docstring).
 
     Returns
     -------
     (identifiable, reasons, details)
+        ``reasons`` are the vetoes; ``details["notes"]`` the non-vetoing findings (trade-offs
+        among the effect's own parameters, bounds, undetermined parameters).
     """
     effect = get_effect(effect_name)
     prefix = effect.parameter_prefix()
     own = [prefix + p.name for p in effect.parameters if p.name not in effect.fixed]
+    own = [name for name in own if name in problem.free_names]
     free = problem.free_names
     jacobian = problem.jacobian(score.full.z)
     reasons: list[str] = []
-    details: dict[str, Any] = {"multiple_correlation": {}, "correlations": {},
-                               "jackknife_std": {}}
-    covariance = np.linalg.pinv(jacobian.T @ jacobian)
-    scale = np.sqrt(np.clip(np.diag(covariance), 1e-300, None))
-    correlation = covariance / np.outer(scale, scale)
+    notes: list[str] = []
+    details: dict[str, Any] = {"jackknife_std": {}, "tradeoffs": [], "on_bounds": {}}
     # Sensitivities in normalised units are comparable between the effect's parameters. A
-    # parameter with (almost) none, such as the sharpness beta2 of a switch that is saturated on
-    # every sample, is undetermined by these data but says nothing about whether the effect's
-    # strength is: it is reported and left out of the test, unless every parameter is so.
+    # parameter with (almost) none, such as the sharpness of a switch saturated on every sample,
+    # is undetermined by these data but says nothing about whether the effect is present.
     norms = {name: float(np.linalg.norm(jacobian[:, free.index(name)])) for name in own}
     largest = max(norms.values(), default=0.0)
     sensitive = [n for n in own if norms[n] > SENSITIVITY_FLOOR * largest]
     details["undetermined"] = [n for n in own if n not in sensitive]
+    for name in details["undetermined"]:
+        notes.append(f"{name} is undetermined by these data (the torque barely depends on it)")
     if not sensitive:
         reasons.append("the torque does not depend on any of its parameters on these data")
-    for name in details["undetermined"]:
-        details["correlations"][name] = {}
-        details["multiple_correlation"][name] = None
+    r = absorption(jacobian, [free.index(n) for n in sensitive]) if sensitive else 1.0
+    details["absorption"] = r
+    if sensitive and r > CORRELATION_LIMIT:
+        reasons.append(f"the base law's own parameters reproduce every change of torque it makes "
+                       f"(R = {r:.4f} > {CORRELATION_LIMIT}): the law's shape absorbs it")
+    # Trade-offs among the effect's own parameters: reported, never a veto.
+    covariance = np.linalg.pinv(jacobian.T @ jacobian)
+    scale = np.sqrt(np.clip(np.diag(covariance), 1e-300, None))
+    correlation = covariance / np.outer(scale, scale)
+    for i, a in enumerate(sensitive):
+        for b in sensitive[i + 1:]:
+            rho = float(correlation[free.index(a), free.index(b)])
+            if abs(rho) > CORRELATION_LIMIT:
+                kind = "product" if rho < 0 else "ratio"
+                combined = f"{a} {b}" if kind == "product" else f"{a}/{b}"
+                details["tradeoffs"].append({"parameters": [a, b], "correlation": rho,
+                                             "determined": combined})
+                notes.append(f"{a} and {b} trade off (correlation {rho:+.4f}): only {combined} "
+                             f"is determined; fix {b} or report {combined}")
     for name in own:
-        i = free.index(name)
-        if name not in sensitive:
-            continue
-        column = jacobian[:, i]
-        others = np.delete(jacobian, i, axis=1)
-        # Multiple correlation of the effect's torque sensitivity with every other parameter's:
-        # R -> 1 means some change of the other parameters reproduces the effect's change of
-        # the torque (the law's own shape absorbs it; the curvature is singular along the
-        # effect's direction). Degeneracies among the base law's own parameters do not count.
-        norm = norms[name]
-        projection = others @ np.linalg.lstsq(others, column, rcond=None)[0]
-        r = float(np.sqrt(max(0.0, 1.0 - np.sum((column - projection) ** 2) / norm**2)))
-        details["multiple_correlation"][name] = r
-        details["correlations"][name] = {other: float(correlation[i, j])
-                                         for j, other in enumerate(free) if j != i}
-        if r > CORRELATION_LIMIT:
-            reasons.append(f"{name} correlates at R = {r:.4f} with the other parameters "
-                           "(near-singular curvature along it): the law's own shape absorbs it")
-        parameter = problem.law.parameters[name]
-        value = score.full.values[name]
-        span = max(abs(value), 1e-12)
-        at_lower = math.isfinite(parameter.lower) and abs(value - parameter.lower) <= 1e-4 * max(
-            span, abs(parameter.lower))
-        at_upper = math.isfinite(parameter.upper) and abs(parameter.upper - value) <= 1e-4 * max(
-            span, abs(parameter.upper))
-        if at_lower or at_upper:
-            bound = parameter.lower if at_lower else parameter.upper
-            reasons.append(f"{name} = {value:.4g} sits on its bound {bound:g}")
         details["jackknife_std"][name] = score.jackknife_std(name)
-    for name in own:
-        if name in details["undetermined"]:
-            details["jackknife_std"].setdefault(name, score.jackknife_std(name))
-    details["condition_number"] = float(np.linalg.cond(jacobian.T @ jacobian))
     zero_capable = [n for n in own
                     if problem.law.parameters[n].lower <= 0.0 <= problem.law.parameters[n].upper]
-    if zero_capable and all(abs(score.full.values[n]) < ZERO_SIGMAS * details["jackknife_std"][n]
-                            for n in zero_capable):
+    off = []
+    for name in own:
+        parameter = problem.law.parameters[name]
+        value = score.full.values[name]
+        side = bound_side(value, parameter.lower, parameter.upper,
+                          scale=float(problem.scales[free.index(name)]))
+        if side is None:
+            continue
+        bound = parameter.lower if side == "lower" else parameter.upper
+        details["on_bounds"][name] = side
+        if bound == 0.0:
+            off.append(name)
+        else:
+            notes.append(f"{name} = {value:.4g} sits on its {side} bound {bound:g}: only a "
+                         f"{'lower' if side == 'upper' else 'upper'} limit of it is determined")
+    details["condition_number"] = float(np.linalg.cond(jacobian.T @ jacobian))
+    if zero_capable and all(
+            n in off or abs(score.full.values[n]) < ZERO_SIGMAS * details["jackknife_std"][n]
+            for n in zero_capable):
         listed = ", ".join(f"{n} = {score.full.values[n]:.3g} +/- "
                            f"{details['jackknife_std'][n]:.2g}" for n in zero_capable)
         reasons.append(f"its strength is indistinguishable from zero ({listed}, block "
                        "jackknife)")
     details["improvement"] = improvement
+    details["notes"] = notes
     return (not reasons), reasons, details
 
 
@@ -282,6 +324,10 @@ class Diagnosis:
         loses almost no information and divides the cost of every Ipopt iteration.
     progress
         Show a progress bar over candidates.
+    smoothing
+        Speed smoothing and acceleration estimate: ``"auto"`` (chosen from the record with the
+        starting law, :func:`drillid.identify.preprocessing.select_smoothing`), a window in
+        seconds, or None (speed as given).
 
     Attributes
     ----------
@@ -294,6 +340,8 @@ class Diagnosis:
         by improvement).
     verdict_ : str or None
         The best significant and identifiable effect, or None.
+    smoothing_ : Smoothing
+        The preprocessing every model of this diagnosis was fitted with.
     skipped_ : dict
         Effects not scored and why.
     folds_ : list of Fold
@@ -313,9 +361,9 @@ class Diagnosis:
                  effects: Sequence[str] | None = None, n_folds: int = DEFAULT_FOLDS,
                  gap_s: float | None = None, threshold: float = IMPROVEMENT_THRESHOLD,
                  lowpass_hz: float | None = None, acceleration_window_s: float = 0.1,
-                 margin_s: float = 0.05, stick_threshold_rad_s: float | None = None,
+                 margin_s: float | None = None, stick_threshold_rad_s: float | None = None,
                  fit_rate_hz: float | None = FIT_RATE_HZ, string: Any | None = None,
-                 progress: bool = False) -> None:
+                 progress: bool = False, smoothing: str | float | None = "auto") -> None:
         self.law = law
         self.values = values
         self.effects = effects
@@ -329,6 +377,7 @@ class Diagnosis:
         self.fit_rate_hz = fit_rate_hz
         self.string = string
         self.progress = progress
+        self.smoothing = smoothing
 
     # ------------------------------------------------------------------ settings
     def _start_law(self) -> BitRockLaw:
@@ -346,10 +395,31 @@ class Diagnosis:
 
     def prepare(self, data: Measurements | pd.DataFrame, channels: Sequence[str]) -> PreparedData:
         """The record as every model of this diagnosis sees it (same samples for all)."""
+        law = self._start_law()
+        extra = sorted(set(channels) - set(law.channels))
+        if extra:
+            # The channels the candidates need are prepared too; the smoothing is chosen with
+            # the starting law, the model every candidate is compared with.
+            first = prepare_data(data, channels, lowpass_hz=self.lowpass_hz,
+                                 margin_s=self.margin_s,
+                                 stick_threshold_rad_s=self.stick_threshold_rad_s)
+        else:
+            first = None
+        selection_fixed = held_fixed(law, None if first is None else first.frame[first.used])
+        smoothing = self.smoothing
+        if hasattr(self, "smoothing_") and self.smoothing_.window_s is not None:
+            smoothing = self.smoothing_.window_s
+        _, choice = prepare_smoothed(data, law, selection_fixed, smoothing,
+                                     lowpass_hz=self.lowpass_hz,
+                                     acceleration_window_s=self.acceleration_window_s,
+                                     margin_s=self.margin_s,
+                                     stick_threshold_rad_s=self.stick_threshold_rad_s)
+        self.smoothing_ = choice
         prepared = prepare_data(data, channels, lowpass_hz=self.lowpass_hz,
                                 acceleration_window_s=self.acceleration_window_s,
                                 margin_s=self.margin_s,
-                                stick_threshold_rad_s=self.stick_threshold_rad_s)
+                                stick_threshold_rad_s=self.stick_threshold_rad_s,
+                                speed_window_s=choice.window_s)
         if self.fit_rate_hz is not None:
             if not (math.isfinite(self.fit_rate_hz) and self.fit_rate_hz > 0):
                 raise ConfigError(f"fit_rate_hz must be positive or None, got {self.fit_rate_hz}")
@@ -364,7 +434,7 @@ class Diagnosis:
         """Starting values of the starting law on ``data`` (calibrated values when given)."""
         law = self._start_law()
         prepared = self.prepare(data, law.channels)
-        fixed = default_fixed(law, prepared.frame[prepared.used])
+        fixed = held_fixed(law, prepared.frame[prepared.used])
         base = None
         if self.values is not None:
             base = {k: v for k, v in self.values.items() if k in law.parameters.names}
@@ -376,7 +446,7 @@ class Diagnosis:
                                                       CVScore | None, list[np.ndarray | dict]]:
         prepared = self.data_
         frame = prepared.frame[prepared.used]
-        fixed = default_fixed(law, frame)
+        fixed = held_fixed(law, frame)
         first = starting_values(law, prepared, fixed, parent)
         starts: list[dict[str, float] | np.ndarray] = [first]
         if parent is not None:
@@ -493,6 +563,8 @@ class Diagnosis:
         prefix = effect.parameter_prefix()
         own = {prefix + p.name: score.full.values[prefix + p.name] for p in effect.parameters}
         explanation = self._explain(name, effect, comparison, identifiable, reasons)
+        if details["notes"]:
+            explanation += " Parameters: " + "; ".join(details["notes"]) + "."
         if not score.converged:
             explanation += (" Ipopt stopped before converging on some of these fits (the best "
                             "point found is scored).")
@@ -511,6 +583,9 @@ class Diagnosis:
             "parameters": own,
             "jackknife_std": details["jackknife_std"],
             "condition_number": details["condition_number"],
+            "absorption": details["absorption"],
+            "notes": details["notes"],
+            "tradeoffs": details["tradeoffs"],
             "converged": score.converged,
             "level": effect.level,
             "summary": effect.summary,
@@ -608,4 +683,5 @@ class Diagnosis:
                 "blocks_s": [[f.start_s, f.end_s] for f in self.folds_],
                 "n_samples_used": int(self.data_.used.sum()),
             },
+            "preprocessing": self.smoothing_.to_dict(),
         }

@@ -35,7 +35,9 @@ from drillid.data.preprocess import stick_threshold
 from drillid.diagnose.crossval import DEFAULT_FOLDS, MIN_GAP_S, block_folds, cross_validate
 from drillid.diagnose.fitting import WeightedLawProblem
 from drillid.errors import ConfigError, DataError
-from drillid.identify.lawfit import PreparedData, prepare_data
+from drillid.identify.lawfit import PreparedData
+from drillid.identify.policy import held_from_values
+from drillid.identify.preprocessing import prepare_smoothed
 from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
@@ -79,9 +81,10 @@ def compare_law(
     gap_s: float = MIN_GAP_S,
     lowpass_hz: float | None = None,
     acceleration_window_s: float = 0.1,
-    margin_s: float = 0.05,
+    margin_s: float | None = None,
     stick_threshold_rad_s: float | None = None,
     fit_rate_hz: float | None = 25.0,
+    smoothing: str | float | None = "auto",
 ) -> LawComparison:
     """The model's torque at every measured sample, its errors and its cross-validated error.
 
@@ -100,6 +103,9 @@ def compare_law(
     fit_rate_hz
         Thinning of the samples used by the cross-validation fits (see
         :class:`drillid.diagnose.candidates.Diagnosis`); the predictions cover every sample.
+    smoothing
+        Speed smoothing and acceleration estimate (:mod:`drillid.identify.preprocessing`):
+        ``"auto"`` chooses it with this law's structure, as the calibration does.
     """
     missing = [c for c in law.channels
                if c not in (data.frame if isinstance(data, Measurements) else data).columns]
@@ -109,9 +115,13 @@ def compare_law(
             "map them with --columns or use a model without those effects"
         )
     values = law.parameters.resolve(values)
-    prepared = prepare_data(data, law.channels, lowpass_hz=lowpass_hz,
-                            acceleration_window_s=acceleration_window_s, margin_s=margin_s,
-                            stick_threshold_rad_s=stick_threshold_rad_s)
+    # The model's own constants (b1, the effects' data constants) are held while the smoothing
+    # is chosen, as in every fit.
+    held = held_from_values(law, values)
+    prepared, smoothing_choice = prepare_smoothed(
+        data, law, held, smoothing, lowpass_hz=lowpass_hz,
+        acceleration_window_s=acceleration_window_s, margin_s=margin_s,
+        stick_threshold_rad_s=stick_threshold_rad_s)
     model = law.evaluate(prepared.speed, prepared.acceleration, values, prepared.time,
                          prepared.channels)
     residual = prepared.torque - model
@@ -140,6 +150,7 @@ def compare_law(
         "n_samples": int(used.size),
         "cv_rmse_Nm": math.nan,
         "cv_fold_rmse_Nm": [],
+        "preprocessing": smoothing_choice.to_dict(),
     }
     if cross_validation:
         metrics.update(_cross_validated(prepared, law, values, n_folds, gap_s, fit_rate_hz))
@@ -154,11 +165,8 @@ def _cross_validated(prepared: PreparedData, law: BitRockLaw, values: Mapping[st
         keep = np.zeros(prepared.used.size, dtype=bool)
         keep[::step] = True
         thinned.used = prepared.used & keep
-    fixed = {"b1": float(values["b1"])}
-    for effect in law.effects:
-        for name in effect.fixed_prefixed():
-            fixed[name] = float(values[name])
-    problem = WeightedLawProblem(law, thinned, fixed, scale_values=values)
+    problem = WeightedLawProblem(law, thinned, held_from_values(law, values),
+                                 scale_values=values)
     span = (float(prepared.time[0]), float(prepared.time[-1]))
     folds = block_folds(thinned.time[thinned.used], n_folds, gap_s, span=span)
     score = cross_validate(problem, folds, [dict(values)])

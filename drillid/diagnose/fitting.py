@@ -33,7 +33,7 @@ from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["FOLD_MAX_ITER", "MAX_ITER", "FitOutcome", "WeightedLawProblem", "default_fixed"]
+__all__ = ["FOLD_MAX_ITER", "MAX_ITER", "FitOutcome", "WeightedLawProblem"]
 
 #: Ipopt iteration caps of the full fits and of the warm-started fold fits. Measured on the real
 #: lab record (``drillid -v diagnose-lab-report``, 4 steps, 5 folds): with caps of 150 and 60
@@ -70,23 +70,6 @@ class FitOutcome:
     z: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
 
 
-def default_fixed(law: BitRockLaw, data_frame) -> dict[str, float]:
-    """Parameters a diagnosis fit holds: ``b1`` at its default and every effect's data constants.
-
-    ``data_frame`` is what :meth:`Effect.guess` reads (a frame of the usable samples).
-    """
-    fixed = {"b1": float(law.parameters["b1"].default)}
-    for effect in law.effects:
-        names = getattr(effect, "fixed", ())
-        if not names:
-            continue
-        guessed = effect.guess(data_frame)
-        prefix = effect.parameter_prefix()
-        for name in names:
-            fixed[prefix + name] = float(guessed[name])
-    return fixed
-
-
 class WeightedLawProblem:
     """A least-squares law fit over the usable samples of a record, reusable with weights.
 
@@ -102,7 +85,7 @@ class WeightedLawProblem:
     prepared
         The record (:func:`drillid.identify.lawfit.prepare_data`); its ``used`` samples enter.
     fixed
-        Parameters held fixed, by name (see :func:`default_fixed`).
+        Parameters held fixed, by name (:func:`drillid.identify.policy.held_fixed`).
     scale_values
         Magnitudes used to normalise the unknowns (a typical start); defaults from the law.
     max_iter, tol

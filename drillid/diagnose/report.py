@@ -120,6 +120,8 @@ def diagnosis_markdown(result: dict[str, Any], data: str,
              f"Baseline: cross-validated RMSE {_number(base['cv_rmse_Nm'])} N m (in-sample "
              f"{_number(base['fit_rmse_Nm'])} N m), {cv['n_folds']} contiguous blocks with a "
              f"{cv['gap_s']:.3g}-s gap, {cv['n_samples_used']} samples fitted.", "",
+             *([f"Preprocessing: {result['preprocessing']['description']}.", ""]
+               if "preprocessing" in result else []),
              f"Significance rule: the effect removes more than {cv['threshold']:.0%} of the "
              f"cross-validated mean-square error and improves at least {cv['folds_required']} of "
              f"{cv['n_folds']} folds; it must also be identifiable.", "",

@@ -49,6 +49,7 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
+from scipy.signal import savgol_filter
 
 from drillid.data.checks import fill_gaps, sampling_rate
 from drillid.data.load import Measurements
@@ -61,6 +62,13 @@ from drillid.data.preprocess import (
     slip_mask,
 )
 from drillid.errors import ConfigError, DataError, FitError
+from drillid.identify.policy import (
+    CONDITION_LIMIT,
+    CORRELATION_LIMIT,
+    determined_combinations,
+    held_fixed,
+    on_bound_report,
+)
 from drillid.identify.problem import EXPONENT_GAP, LawProblem, LawSamples
 from drillid.identify.uncertainty import (
     CovarianceEstimate,
@@ -68,7 +76,7 @@ from drillid.identify.uncertainty import (
     correlation_from_covariance,
     hac_covariance,
 )
-from drillid.model.law import BitRockLaw
+from drillid.model.law import LAWS, BitRockLaw
 
 logger = logging.getLogger(__name__)
 
@@ -77,10 +85,29 @@ __all__ = ["LawFit", "PreparedData", "prepare_data", "synthetic_record"]
 TIME, SPEED, TORQUE = "time_s", "bit_speed_rad_s", "torque_on_bit_Nm"
 ACCELERATION = "bit_acceleration_rad_s2"
 REQUIRED = (TIME, SPEED, TORQUE)
-#: Correlation above which a pair of parameters is reported as not separable.
-CORRELATION_LIMIT = 0.99
-#: Condition number of the normalised curvature above which the fit is reported as near-singular.
-CONDITION_LIMIT = 1e10
+#: Longest time left out on each side of every stick phase [s]. Field records are often
+#: smoothed by a window of 0.1-0.2 s, which leaks the stick torque and the stick's zero speed
+#: into the slip samples next to it (measured on a twin with a 5-sample moving average at
+#: 50 Hz: 1.1 % off the true torque curve with 0.05 s, 0.6 % with 0.15 s; on unsmoothed twins
+#: both give 0.26-0.36 %).
+STICK_MARGIN_S = 0.15
+#: The default margin is also at most this fraction of the median slip duration (a lab rig
+#: slips for about 0.3 s: 0.15 s on each side would leave almost nothing), and at least
+#: MIN_STICK_MARGIN_S.
+MARGIN_SLIP_FRACTION = 0.15
+MIN_STICK_MARGIN_S = 0.05
+
+
+def default_margin(speed: np.ndarray, sample_rate_hz: float,
+                   stick_threshold_rad_s: float | None = None) -> float:
+    """The default stick margin of a record [s] (see :data:`STICK_MARGIN_S`)."""
+    phases = segment_phases(speed, stick_threshold_rad_s, sample_rate_hz=sample_rate_hz)
+    table = phases.table
+    slips = table[(table["kind"] == "slip") & table["complete"]] if len(table) else table
+    if not len(slips):
+        return STICK_MARGIN_S
+    median = float(np.median(slips["duration_s"]))
+    return float(min(STICK_MARGIN_S, max(MIN_STICK_MARGIN_S, MARGIN_SLIP_FRACTION * median)))
 
 
 # ---------------------------------------------------------------------------------- data
@@ -106,6 +133,8 @@ class PreparedData:
         Stick threshold.
     valid
         Samples not flagged by the loader on the channels the law uses.
+    margin_s
+        Time left out on each side of every stick phase.
     """
 
     time: np.ndarray
@@ -119,6 +148,7 @@ class PreparedData:
     stick: np.ndarray
     threshold_rad_s: float
     valid: np.ndarray | None = None
+    margin_s: float = math.nan
 
     @property
     def frame(self) -> pd.DataFrame:
@@ -171,9 +201,10 @@ def prepare_data(
     *,
     lowpass_hz: float | None = None,
     acceleration_window_s: float = 0.1,
-    margin_s: float = 0.05,
+    margin_s: float | None = None,
     stick_threshold_rad_s: float | None = None,
     mask: np.ndarray | None = None,
+    speed_window_s: float | None = None,
 ) -> PreparedData:
     """Filter, differentiate and mask a record for a law fit.
 
@@ -190,9 +221,18 @@ def prepare_data(
         Savitzky-Golay window of the acceleration estimate (used when the data has no
         ``bit_acceleration_rad_s2`` column).
     margin_s, stick_threshold_rad_s
-        Passed to :func:`drillid.data.slip_mask`.
+        Passed to :func:`drillid.data.slip_mask`; ``margin_s=None`` (default) is
+        :func:`default_margin`: 0.15 s, or 15 % of the median slip phase when that is shorter
+        (at least 0.05 s).
     mask
         Extra user mask (True = may be used), same length as the record.
+    speed_window_s
+        Savitzky-Golay window (cubic) that smooths the bit speed *and* gives its derivative, the
+        acceleration (one filter for both, so they stay consistent), applied to each slip phase
+        on its own (:func:`smooth_within_slip`). None: speed as given,
+        acceleration over ``acceleration_window_s``. The torque is never smoothed here: it is
+        the fit's target, and white noise on it does not bias a least-squares fit.
+        :func:`drillid.identify.preprocessing.select_smoothing` chooses it from the data.
     """
     measurements = _as_measurements(data, [*REQUIRED, *channels])
     frame = measurements.frame
@@ -205,9 +245,25 @@ def prepare_data(
                for c in columns}
     if lowpass_hz is not None:
         signals = {c: lowpass(v, rate, lowpass_hz) for c, v in signals.items()}
+    if margin_s is None:
+        # From the speed before any smoothing of ours, so that every candidate smoothing of
+        # one record leaves out the same samples.
+        margin_s = default_margin(signals[SPEED], rate, stick_threshold_rad_s)
+    smoothed_acceleration = None
+    if speed_window_s is not None:
+        window = savgol_window(speed_window_s, rate)
+        if window > n:
+            raise DataError(f"the speed smoothing window ({window} samples) is longer than the "
+                            f"record ({n} samples); give a shorter smoothing")
+        stick_phases = segment_phases(signals[SPEED], stick_threshold_rad_s,
+                                      sample_rate_hz=rate).stick
+        signals[SPEED], smoothed_acceleration = smooth_within_slip(signals[SPEED], stick_phases,
+                                                                   window, rate)
     if ACCELERATION in frame.columns:
         acceleration = fill_gaps(frame[ACCELERATION].to_numpy(dtype=float),
                                  np.isfinite(frame[ACCELERATION].to_numpy(dtype=float)))
+    elif smoothed_acceleration is not None:
+        acceleration = smoothed_acceleration
     else:
         acceleration = bit_acceleration(time, signals[SPEED], window_s=acceleration_window_s)
     slip = slip_mask(measurements, margin_s=margin_s, threshold_rad_s=stick_threshold_rad_s,
@@ -230,8 +286,46 @@ def prepare_data(
         time=time, speed=signals[SPEED], acceleration=np.asarray(acceleration, dtype=float),
         torque=signals[TORQUE], channels={c: signals[c] for c in channels}, used=used,
         reasons=reasons, sample_rate_hz=rate, stick=phases.stick,
-        threshold_rad_s=phases.threshold_rad_s, valid=valid_fit,
+        threshold_rad_s=phases.threshold_rad_s, valid=valid_fit, margin_s=float(margin_s),
     )
+
+
+def savgol_window(window_s: float, sample_rate_hz: float) -> int:
+    """Odd Savitzky-Golay window length [samples] of ``window_s``, at least 5 (cubic)."""
+    if not (math.isfinite(window_s) and window_s > 0):
+        raise ConfigError(f"the smoothing window must be a positive time [s], got {window_s!r}")
+    window = max(5, int(round(window_s * sample_rate_hz)))
+    return window + 1 - window % 2
+
+
+def smooth_within_slip(speed: np.ndarray, stick: np.ndarray, window: int,
+                       sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Savitzky-Golay (cubic) speed and acceleration, each slip phase filtered on its own.
+
+    A window that straddled a stick corner would smear the stick (speed zero, the law not in
+    force) into the slip samples next to it, exactly where a static peak or the fast start of
+    slip shows; filtering each slip run separately, with polynomial fits at its ends
+    (``mode="interp"``), keeps the corner sharp, so the stick margin need not grow with the
+    window. Runs shorter than the window get the longest odd window they hold (at least 5
+    samples), or central differences. Stick samples keep their values (the fit never uses
+    them) and a zero acceleration.
+    """
+    speed = np.asarray(speed, dtype=float)
+    smoothed = speed.copy()
+    acceleration = np.zeros_like(speed)
+    slip = ~np.asarray(stick, dtype=bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], slip.astype(np.int8), [0]])))
+    delta = 1.0 / sample_rate_hz
+    for first, last in zip(edges[::2], edges[1::2], strict=True):
+        part = speed[first:last]
+        length = min(window, part.size - (1 - part.size % 2))
+        if length >= 5:
+            smoothed[first:last] = savgol_filter(part, length, 3, mode="interp")
+            acceleration[first:last] = savgol_filter(part, length, 3, deriv=1, delta=delta,
+                                                     mode="interp")
+        elif part.size >= 2:
+            acceleration[first:last] = np.gradient(part, delta)
+    return smoothed, acceleration
 
 
 # ---------------------------------------------------------------------------------- fit
@@ -327,6 +421,10 @@ class LawFit:
         Extra Ipopt options (without the ``ipopt.`` prefix).
     hessian
         ``"gauss_newton"`` (default; measured 2-5 times fewer iterations here) or ``"exact"``.
+    smoothing
+        Speed smoothing and acceleration estimate: ``"auto"`` (default: chosen from the record
+        by :func:`drillid.identify.preprocessing.select_smoothing`), a Savitzky-Golay window in
+        seconds, or None (speed as given, acceleration over ``acceleration_window_s``).
 
     Attributes
     ----------
@@ -352,6 +450,22 @@ class LawFit:
         The record as fitted.
     free_ : list of str
         Names of the fitted parameters.
+    fit_names_ : list of str
+        Names of the fit coordinates (``coulomb_Nm = -b0`` and ``speed_Nm = -b0 b2`` replace
+        ``b0`` and ``b2``, see :mod:`drillid.identify.problem`).
+    fit_values_, fit_std_errors_ : dict
+        The fit coordinates and their standard errors.
+    fit_correlation_ : pandas.DataFrame
+        Correlation of the fit coordinates (where identifiability is judged).
+    condition_number_ : float
+        Of the normalised curvature in the fit coordinates.
+    combinations_ : list of dict
+        Undetermined directions of the log-parameters, named
+        (:func:`drillid.identify.policy.determined_combinations`).
+    on_bounds_ : dict
+        ``{name: "lower" | "upper"}`` for parameters on a bound.
+    smoothing_ : Smoothing
+        The preprocessing used (:class:`drillid.identify.preprocessing.Smoothing`).
     """
 
     def __init__(
@@ -367,7 +481,7 @@ class LawFit:
         n_bootstrap: int = 200,
         lowpass_hz: float | None = None,
         acceleration_window_s: float = 0.1,
-        margin_s: float = 0.05,
+        margin_s: float | None = None,
         stick_threshold_rad_s: float | None = None,
         n_phase: int = 200,
         max_iter: int = 500,
@@ -377,6 +491,7 @@ class LawFit:
         screen_samples: int = 3000,
         ipopt_options: Mapping[str, Any] | None = None,
         hessian: Literal["gauss_newton", "exact"] = "gauss_newton",
+        smoothing: str | float | None = "auto",
     ) -> None:
         self.law = law
         self.effects = effects
@@ -399,6 +514,7 @@ class LawFit:
         self.screen_samples = screen_samples
         self.ipopt_options = ipopt_options
         self.hessian = hessian
+        self.smoothing = smoothing
 
     # ------------------------------------------------------------------ settings
     def _law(self) -> BitRockLaw:
@@ -411,6 +527,7 @@ class LawFit:
 
     def _settings(self, law: BitRockLaw) -> tuple[dict[str, float], dict[str, tuple[float, float]]]:
         names = law.parameters.names
+        # The user's values only (validated here); fit() adds the effects' constants.
         fixed = {"b1": law.parameters["b1"].default} if self.fixed is None else dict(self.fixed)
         unknown = sorted((set(fixed) | set(self.bounds or {})) - set(names))
         if unknown:
@@ -462,14 +579,26 @@ class LawFit:
                 f"only {int(used.sum())} samples are in slip and usable; the law cannot be "
                 "fitted (check the stick threshold, the masks, or use a longer record)"
             )
-        return starting_values(law, prepared, self.fixed)
+        fixed = held_fixed(law, prepared.frame[used], self.fixed)
+        return starting_values(law, prepared, fixed)
 
     def _prepare(self, law: BitRockLaw, data, mask=None) -> PreparedData:
-        return prepare_data(
-            data, law.channels, lowpass_hz=self.lowpass_hz,
+        """The record prepared as the fit sees it (the fitted smoothing when fitted)."""
+        from drillid.identify.preprocessing import prepare_smoothed
+
+        smoothing = self.smoothing
+        if hasattr(self, "smoothing_") and self.smoothing_.window_s is not None:
+            smoothing = self.smoothing_.window_s
+        elif smoothing == "auto":
+            # Outside fit() (guess, predict on another record) the choice needs a fit; the
+            # default there is the shortest candidate window, which costs nothing.
+            smoothing = None
+        prepared, _ = prepare_smoothed(
+            data, law, {}, smoothing, lowpass_hz=self.lowpass_hz,
             acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
             stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask,
         )
+        return prepared
 
     # ------------------------------------------------------------------ targets
     def _target_arrays(self, prepared: PreparedData) -> dict[str, Any]:
@@ -535,10 +664,37 @@ class LawFit:
         mask
             Extra samples to leave out (False) on top of the stick/flag mask.
         """
+        from drillid.identify.adequacy import check_fit_data
+        from drillid.identify.preprocessing import prepare_smoothed
+
         started = timer.perf_counter()
         law = self._law()
-        fixed, bounds = self._settings(law)
-        prepared = self._prepare(law, data, mask)
+        _, bounds = self._settings(law)
+        first_look = prepare_data(data, law.channels, lowpass_hz=self.lowpass_hz,
+                                  margin_s=self.margin_s,
+                                  stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask)
+        if first_look.used.sum() < 10:
+            raise DataError(
+                f"only {int(first_look.used.sum())} samples are in slip and usable; the law "
+                "cannot be fitted (check the stick threshold, the masks, or use a longer record)"
+            )
+        # One rule for every fit: b1 and the effects' data constants are held.
+        fixed = held_fixed(law, first_look.frame[first_look.used], self.fixed)
+        if len(fixed) == len(law.parameters.names):
+            raise ConfigError("every parameter is fixed: nothing to fit")
+        used = first_look.used
+        data_warnings = check_fit_data(first_look.speed[used], first_look.torque[used],
+                                       first_look.time[used],
+                                       acceleration=first_look.acceleration[used],
+                                       # Effects may explain what speed does not.
+                                       refuse_speed_independent=tuple(law.effect_names) in set(
+                                           LAWS.values()))
+        prepared, smoothing = prepare_smoothed(
+            data, law, fixed, self.smoothing, lowpass_hz=self.lowpass_hz,
+            acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
+            stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask,
+        )
+        self.smoothing_ = smoothing
         self.law_ = law
         self.data_ = prepared
         start_values = self._start_list(law, prepared, fixed, bounds)
@@ -643,7 +799,13 @@ class LawFit:
 
         residual = problem.residual(z_hat) * torque_scale
         jacobian_z = problem.jacobian(z_hat) * torque_scale
-        jacobian = jacobian_z / problem.scales[None, :]  # d model / d physical parameter
+        # d model / d fit coordinate u (coulomb_Nm, speed_Nm, b3, ...); the covariance is
+        # estimated there, where the curvature is well conditioned, and carried to the
+        # paper's parameters by the delta method.
+        jacobian = jacobian_z / problem.scales[None, :]
+        self.fit_names_ = list(problem.fit_names)
+        self._problem_ = problem
+        self._z_hat = z_hat
         self.residuals_ = residual
         self.fit_rmse_Nm_ = float(np.sqrt(np.mean(residual**2)))
         self.n_samples_used_ = int(n) if self.target == "slip" else int(prepared.used.sum())
@@ -655,15 +817,27 @@ class LawFit:
 
         covariance = self._covariance(problem, arrays, jacobian, residual, z_hat)
         self.uncertainty_ = covariance
+        fit_covariance = np.asarray(covariance.covariance, dtype=float)
+        gradient = problem.parameter_jacobian(z_hat)
+        paper_covariance = gradient @ fit_covariance @ gradient.T
         labels = self.free_
-        self.covariance_ = pd.DataFrame(covariance.covariance, index=labels, columns=labels)
-        self.correlation_ = pd.DataFrame(correlation_from_covariance(covariance.covariance),
+        self.fit_values_ = dict(zip(self.fit_names_, (z_hat * problem.scales).tolist(),
+                                    strict=True))
+        fit_errors = np.sqrt(np.clip(np.diag(fit_covariance), 0.0, None))
+        self.fit_std_errors_ = dict(zip(self.fit_names_, fit_errors.tolist(), strict=True))
+        self.fit_correlation_ = pd.DataFrame(correlation_from_covariance(fit_covariance),
+                                             index=self.fit_names_, columns=self.fit_names_)
+        self.covariance_ = pd.DataFrame(paper_covariance, index=labels, columns=labels)
+        self.correlation_ = pd.DataFrame(correlation_from_covariance(paper_covariance),
                                          index=labels, columns=labels)
-        errors = covariance.std_errors
+        errors = np.sqrt(np.clip(np.diag(paper_covariance), 0.0, None))
         self.std_errors_ = {name: math.nan for name in names}
         for j, name in enumerate(labels):
             self.std_errors_[name] = float(errors[j])
-        self.warnings_ = self._identifiability(jacobian_z, bounds, covariance)
+        self.combinations_ = determined_combinations(paper_covariance, labels, params)
+        self.on_bounds_ = on_bound_report(params, labels, law, bounds)
+        self.warnings_ = list(data_warnings) + self._identifiability(jacobian_z, bounds,
+                                                                     covariance)
         for warning in self.warnings_:
             logger.warning("law fit: %s", warning)
         self.wall_seconds_ = timer.perf_counter() - started
@@ -734,7 +908,7 @@ class LawFit:
             solution = problem.solve(z_hat, weights, options=options)
             if not solution.success:
                 return None
-            return problem.physical(solution.z)
+            return np.asarray(solution.z, dtype=float) * problem.scales
 
         scores = residual[:, None] * jacobian
         return bootstrap_covariance(refit, residual, positions, n_grid,
@@ -742,11 +916,12 @@ class LawFit:
                                     scores=scores, seed=self.seed, progress=self.progress)
 
     def _identifiability(self, jacobian_z: np.ndarray, bounds, covariance) -> list[str]:
+        """Warnings in the fit coordinates (well conditioned), combinations named in words."""
         warnings: list[str] = []
-        names = self.free_
+        names = self.fit_names_
         if self.ipopt_status_ != "Solve_Succeeded":
             warnings.append(f"Ipopt stopped with {self.ipopt_status_}, not a full convergence")
-        # Curvature in normalised units (each parameter relative to its start magnitude).
+        # Curvature in normalised fit coordinates (each relative to its typical magnitude).
         curvature = jacobian_z.T @ jacobian_z
         eigenvalues, eigenvectors = np.linalg.eigh(curvature)
         largest = float(eigenvalues[-1])
@@ -762,21 +937,22 @@ class LawFit:
                 f"near-singular curvature (condition number {condition:.2g}): the data barely "
                 f"constrain the combination {involved}; fix one of them"
             )
+        for combination in self.combinations_:
+            warnings.append(combination["text"])
         correlation = correlation_from_covariance(covariance.covariance)
+        named = {name for c in self.combinations_ for name in c["parameters"]}
         for i in range(len(names)):
             for j in range(i + 1, len(names)):
-                if abs(correlation[i, j]) > CORRELATION_LIMIT:
+                if abs(correlation[i, j]) > CORRELATION_LIMIT and not (
+                        {self.free_[i], self.free_[j]} <= named):
                     warnings.append(
                         f"{names[i]} and {names[j]} are correlated at {correlation[i, j]:+.4f}: "
                         "the data cannot tell them apart; fix one or use richer data"
                     )
-        for name in names:
+        for name, side in self.on_bounds_.items():
             lower, upper = bounds[name]
-            value = self.params_[name]
-            near = 1e-3 * max(abs(value), 1e-12)
-            if abs(value - lower) <= near or abs(upper - value) <= near:
-                warnings.append(f"{name} = {value:.6g} sits on a bound [{lower:g}, {upper:g}]; "
-                                "its standard error is not meaningful")
+            warnings.append(f"{name} = {self.params_[name]:.6g} sits on its {side} bound "
+                            f"[{lower:g}, {upper:g}]; its standard error is not meaningful")
         if covariance.n_effective < 10 * len(names):
             warnings.append(
                 f"only about {covariance.n_effective:.0f} effectively independent samples for "
@@ -843,6 +1019,13 @@ class LawFit:
             "bandwidth_samples": self.uncertainty_.bandwidth,
             "n_effective": self.uncertainty_.n_effective,
             "correlation": {r: dict(row) for r, row in self.correlation_.iterrows()},
+            "fit_coordinates": dict(self.fit_values_),
+            "fit_std_errors": dict(self.fit_std_errors_),
+            "fit_correlation": {r: dict(row) for r, row in self.fit_correlation_.iterrows()},
+            "condition_number": self.condition_number_,
+            "undetermined": [dict(c) for c in self.combinations_],
+            "on_bounds": dict(self.on_bounds_),
+            "preprocessing": self.smoothing_.to_dict(),
             "warnings": list(self.warnings_),
             "starts": [{"status": s["status"], "objective": s["objective"],
                         "iterations": s["iterations"]} for s in self.starts_],
@@ -862,6 +1045,7 @@ def synthetic_record(
     seed: int = 0,
     eta_psd: Any | None = None,
     noise_fraction: float = 0.005,
+    torque_noise_Nm: float | None = None,
     speed_noise_rad_s: float = 0.02,
     smoothing_samples: int = 5,
     peak_speed_range: tuple[float, float] = (8.0, 30.0),
@@ -881,7 +1065,8 @@ def synthetic_record(
 
     The torque in slip is the law times ``1 + eta`` (eta from ``GaussianProcess(eta_psd)``,
     default :class:`~drillid.model.psd.PaperPSD`), plus white sensor noise of
-    ``noise_fraction`` times the RMS torque; in stick it is a ramp set by the string (from the
+    ``noise_fraction`` times the RMS torque (or ``torque_noise_Nm`` when given); in stick it is
+    a ramp set by the string (from the
     last slip torque to ``stick_torque_factor`` times the break-away torque), which the law does
     not describe. Speed gets white noise of ``speed_noise_rad_s``. Both are then smoothed by a
     centred moving average of ``smoothing_samples`` samples (the window smoothing of field
@@ -933,7 +1118,8 @@ def synthetic_record(
                                              last - first)
     # Noise relative to the slip torque, so that the stick torque does not change it.
     scale = float(np.sqrt(np.mean(law_torque[~in_stick] ** 2)))
-    torque = torque + rng.normal(0.0, noise_fraction * scale, n)
+    sigma = noise_fraction * scale if torque_noise_Nm is None else float(torque_noise_Nm)
+    torque = torque + rng.normal(0.0, sigma, n)
     speed_measured = speed + rng.normal(0.0, speed_noise_rad_s, n)
     if smoothing_samples > 1:
         kernel = np.ones(smoothing_samples) / smoothing_samples

@@ -22,6 +22,24 @@ measured torque ``T_i``, and weights ``v_i >= 0``::
   torque-carrying parameter has the unit N m; the viscous coefficient, N m s/rad, does not.)
 * ``0 < b4 < b5`` (Eq. 11) is the linear constraint above, present when the law has both.
 
+Fit coordinates (``parameterisation="amplitudes"``, the default)
+-----------------------------------------------------------------
+On every slip sample ``tanh(b1 w)`` is about 1, so the paper's ``b0`` and ``b0 b2`` act as two
+linear amplitudes: the Coulomb level and the level of the speed term. In the paper's
+coordinates the pair ``(b0, b2)`` is nearly degenerate wherever the fit makes ``b0`` small and
+``b2`` large (measured: correlation +1.0000 on the lab record, ``b0 = -15, b2 = 963`` on a
+twin): the curvature is singular along the hyperbola ``b0 b2 = const``, which is an artefact of
+the coordinates, not of the data. The NLP therefore works in
+
+    coulomb_Nm = -b0,   speed_Nm = -b0 b2
+
+(both torques, positive), in which the law is linear in the two amplitudes and the curvature
+is well conditioned (:func:`drillid.identify.policy.determined_combinations` still names a
+genuine degeneracy such as ``beta1 beta2`` for a slow switch). ``b2``'s bounds become the
+linear constraints ``b2_lower coulomb <= speed <= b2_upper coulomb``. Results are reported in
+the paper's parameters; :meth:`LawProblem.values_of` projects them onto their bounds (Ipopt may
+stop a hair outside).
+
 Construction: one sample's loss with its gradient and Hessian (exact, or Gauss-Newton
 ``v J^T J``) is an SX function, mapped over the samples with ``z`` shared and the outputs
 summed (``Function.map(n, ...)`` with reduction). Ipopt gets that map as its ``grad_f`` and
@@ -45,6 +63,7 @@ import casadi as ca
 import numpy as np
 
 from drillid.errors import ConfigError, DataError, FitError
+from drillid.identify.policy import project
 from drillid.model.law import BitRockLaw
 from drillid.simulate.compiler import cache_dir, find_compiler
 
@@ -76,6 +95,9 @@ _QUIET = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"}
 
 Hessian = Literal["exact", "gauss_newton"]
 Scaling = Literal["start", "guarded"]
+Parameterisation = Literal["amplitudes", "paper"]
+#: Names of the amplitude coordinates that replace b0 and b2 in the NLP.
+AMPLITUDES = {"b0": "coulomb_Nm", "b2": "speed_Nm"}
 
 
 def jit_options() -> dict[str, Any]:
@@ -242,6 +264,9 @@ class LawProblem:
         ``tol``; :meth:`solve` may add to them.
     name
         Name of the CasADi solvers (shows in CasADi messages).
+    parameterisation
+        ``"amplitudes"`` (default: ``b0`` and ``b2`` replaced by the amplitudes of the module
+        docstring when both are fitted) or ``"paper"`` (the paper's coordinates).
 
     Attributes
     ----------
@@ -264,7 +289,8 @@ class LawProblem:
                  bounds: Mapping[str, tuple[float, float]] | None = None,
                  torque_scale: float | None = None, hessian: Hessian = "exact",
                  jit: bool = False, ipopt_options: Mapping[str, Any] | None = None,
-                 name: str = "law_fit") -> None:
+                 name: str = "law_fit",
+                 parameterisation: Parameterisation = "amplitudes") -> None:
         self.law = law
         self.names = law.parameters.names
         self.fixed = {k: float(v) for k, v in fixed.items()}
@@ -292,20 +318,41 @@ class LawProblem:
             raise ConfigError(f"torque_scale must be a positive torque [N m], got {torque_scale}")
         self.torque_scale = float(torque_scale)
         self.torque = np.asarray(samples.torque, dtype=float) / self.torque_scale
-        values = {**law.parameters.defaults(), **(scale_values or {})}
-        self.scales = normalising_scales(law, self.free_names, values, self.torque_scale,
-                                         scaling)
+        if parameterisation not in ("amplitudes", "paper"):
+            raise ConfigError(f"parameterisation must be 'amplitudes' or 'paper', got "
+                              f"{parameterisation!r}")
+        free_names = self.free_names
+        self.amplitudes = (parameterisation == "amplitudes" and "b0" in free_names
+                           and "b2" in free_names)
+        self.fit_names = [AMPLITUDES.get(n, n) if self.amplitudes else n for n in free_names]
         declared = {p.name: (p.lower, p.upper) for p in law.parameters}
         unknown = sorted(set(bounds or {}) - set(self.names))
         if unknown:
             raise ConfigError(f"bounds name unknown parameter(s) {unknown} of {law.label}")
-        limits = {**declared, **(bounds or {})}
-        self.lower = np.array([limits[n][0] for n in self.free_names]) / self.scales
-        self.upper = np.array([limits[n][1] for n in self.free_names]) / self.scales
+        self.bounds = {**declared, **{k: (float(v[0]), float(v[1]))
+                                      for k, v in (bounds or {}).items()}}
+        values = {**law.parameters.defaults(), **(scale_values or {})}
+        scales = normalising_scales(law, free_names, values, self.torque_scale, scaling)
+        limits = [self.bounds[n] for n in free_names]
+        if self.amplitudes:
+            i0, i2 = free_names.index("b0"), free_names.index("b2")
+            # Both amplitudes in units of the RMS torque: a small Coulomb level (15 N m under a
+            # 7 kN m torque) is then a small coordinate, not a coordinate of small effect, and
+            # the curvature stays well conditioned.
+            scales[i0] = scales[i2] = self.torque_scale
+            lower0, upper0 = self.bounds["b0"]
+            lower2, upper2 = self.bounds["b2"]
+            limits[i0] = (-upper0, -lower0)
+            limits[i2] = (0.0 if lower2 >= 0 else -math.inf, math.inf)
+        self.scales = np.asarray(scales, dtype=float)
+        self.lower = np.array([lim[0] for lim in limits]) / self.scales
+        self.upper = np.array([lim[1] for lim in limits]) / self.scales
         self.jit = bool(jit)
         self.ipopt_options = dict(ipopt_options or {})
         self.name = name
-        self._constrained = "b4" in self.names and "b5" in self.names
+        self._constrained = ("b4" in self.free_names or "b5" in self.free_names) and (
+            "b4" in self.names and "b5" in self.names)
+        self._g_lower: list[float] = []
         self._functions: dict[str, dict[str, Any]] = {}
         self._solvers: dict[tuple[str, str], Any] = {}
         self._build_sensitivities()
@@ -321,11 +368,41 @@ class LawProblem:
         return [self.names[i] for i in self.free]
 
     def _parameters_of(self, z: Any) -> Any:
-        selection = np.zeros((len(self.names), len(self.free)))
-        for j, index in enumerate(self.free):
-            selection[index, j] = self.scales[j]
-        base = np.array([self.fixed.get(name, 0.0) for name in self.names])
-        return ca.DM(base) + ca.mtimes(ca.DM(selection), z)
+        """The law's parameter vector (paper's coordinates) as an expression of ``z``."""
+        u = [z[j] * float(self.scales[j]) for j in range(len(self.free))]
+        position = {self.names[i]: j for j, i in enumerate(self.free)}
+        entries = []
+        for name in self.names:
+            if name not in position:
+                entries.append(self.fixed[name])
+            elif self.amplitudes and name == "b0":
+                entries.append(-u[position["b0"]])
+            elif self.amplitudes and name == "b2":
+                entries.append(u[position["b2"]] / u[position["b0"]])
+            else:
+                entries.append(u[position[name]])
+        return ca.vertcat(*entries)
+
+    def _constraints(self, z: Any) -> tuple[list[Any], list[float]]:
+        """Linear constraints ``g(z) >= lower``: Eq. (11)'s ``b4 < b5`` and, in amplitude
+        coordinates, ``b2``'s bounds."""
+        u = {self.names[i]: z[j] * float(self.scales[j]) for j, i in enumerate(self.free)}
+        fixed = self.fixed
+        g, lower = [], []
+        if self._constrained:
+            b4 = u.get("b4", fixed.get("b4"))
+            b5 = u.get("b5", fixed.get("b5"))
+            g.append(b5 - b4)
+            lower.append(EXPONENT_GAP)
+        if self.amplitudes:
+            lower2, upper2 = self.bounds["b2"]
+            if math.isfinite(upper2):
+                g.append(upper2 * u["b0"] - u["b2"])
+                lower.append(0.0)
+            if lower2 > 0:
+                g.append(u["b2"] - lower2 * u["b0"])
+                lower.append(0.0)
+        return g, lower
 
     def _sample_symbols(self) -> tuple[list[Any], Any, Any]:
         """Inputs ``[z, w, a, t, channels, T]`` of one sample, its model and its weight."""
@@ -384,13 +461,11 @@ class LawProblem:
         z = ca.MX.sym("z", len(self.free))
         weights = ca.MX.sym("weights", 1, self.n)
         loss, gradient, hessian_matrix = summed(z, *self._data_arguments(), weights)
-        p = self._parameters_of(z)
-        constraints = ([p[self.names.index("b5")] - p[self.names.index("b4")]]
-                       if self._constrained else [])
+        constraints, self._g_lower = self._constraints(z)
         g = ca.vertcat(*constraints) if constraints else ca.MX(0, 1)
         lam_f = ca.MX.sym("lam_f")
         lam_g = ca.MX.sym("lam_g", g.numel())
-        # The constraint is linear, so only the objective contributes to the Hessian.
+        # The constraints are linear, so only the objective contributes to the Hessian.
         hess_lag = ca.Function("hess_lag", [z, weights, lam_f, lam_g],
                                [ca.triu(lam_f * hessian_matrix)],
                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
@@ -419,21 +494,60 @@ class LawProblem:
         return self._solvers[key]
 
     # ------------------------------------------------------------------ values <-> z
+    def fit_coordinates(self, values: Mapping[str, float]) -> np.ndarray:
+        """The fit coordinates ``u`` of ``values`` (order of :attr:`fit_names`)."""
+        u = []
+        for name in self.free_names:
+            if self.amplitudes and name == "b0":
+                u.append(-float(values["b0"]))
+            elif self.amplitudes and name == "b2":
+                u.append(-float(values["b0"]) * float(values["b2"]))
+            else:
+                u.append(float(values[name]))
+        return np.array(u)
+
     def z_of(self, values: Mapping[str, float]) -> np.ndarray:
         """Normalised unknowns of ``values`` (by name), clipped to the bounds."""
-        z = np.array([float(values[name]) for name in self.free_names]) / self.scales
-        return np.clip(z, self.lower, self.upper)
+        return np.clip(self.fit_coordinates(values) / self.scales, self.lower, self.upper)
 
     def values_of(self, z: np.ndarray) -> dict[str, float]:
-        """Every law parameter (fitted from ``z``, fixed as given), in the law's order."""
+        """Every law parameter (fitted from ``z``, fixed as given), in the law's order,
+        projected onto its bounds (Ipopt may stop a hair outside them)."""
+        u = np.asarray(z, dtype=float) * self.scales
         values = dict(self.fixed)
-        for j, i in enumerate(self.free):
-            values[self.names[i]] = float(z[j] * self.scales[j])
+        for j, name in enumerate(self.free_names):
+            values[name] = float(u[j])
+        if self.amplitudes:
+            coulomb = u[self.free_names.index("b0")]
+            coulomb = coulomb if coulomb > 0 else float(self.lower[self.free_names.index("b0")]
+                                                        * self.scales[self.free_names.index("b0")])
+            values["b0"] = -float(coulomb)
+            values["b2"] = float(u[self.free_names.index("b2")] / coulomb)
+        values = project(values, self.law, self.bounds, EXPONENT_GAP)
         return {name: values[name] for name in self.names}
 
     def physical(self, z: np.ndarray) -> np.ndarray:
-        """The fitted parameters' values at ``z`` (order of :attr:`free_names`)."""
-        return np.asarray(z, dtype=float) * self.scales
+        """The fitted parameters' values at ``z`` (paper's coordinates, order of
+        :attr:`free_names`)."""
+        values = self.values_of(z)
+        return np.array([values[name] for name in self.free_names])
+
+    def parameter_jacobian(self, z: np.ndarray) -> np.ndarray:
+        """``d p / d u``: paper's parameters (:attr:`free_names`) by fit coordinates ``u``.
+
+        The identity except for the amplitudes (``b0 = -coulomb``, ``b2 = speed / coulomb``);
+        carries a covariance from fit coordinates to the paper's, ``G C G^T``.
+        """
+        k = len(self.free)
+        jacobian = np.eye(k)
+        if self.amplitudes:
+            u = np.asarray(z, dtype=float) * self.scales
+            i0, i2 = self.free_names.index("b0"), self.free_names.index("b2")
+            coulomb, speed = u[i0], u[i2]
+            jacobian[i0, i0] = -1.0
+            jacobian[i2, i2] = 1.0 / coulomb
+            jacobian[i2, i0] = -speed / coulomb**2
+        return jacobian
 
     # ------------------------------------------------------------------ solve
     def normalised_weights(self, weights: np.ndarray | None) -> np.ndarray:
@@ -464,7 +578,8 @@ class LawProblem:
         solver = self.solver(hessian, options)
         p = self.normalised_weights(weights)
         x0 = np.clip(np.asarray(z0, dtype=float), self.lower, self.upper)
-        g_bounds = ([EXPONENT_GAP], [math.inf]) if self._constrained else ([], [])
+        self._nlp(hessian or self.hessian)
+        g_bounds = (list(self._g_lower), [math.inf] * len(self._g_lower))
         started = timer.perf_counter()
         result = solver(x0=x0, p=p, lbx=self.lower, ubx=self.upper, lbg=g_bounds[0],
                         ubg=g_bounds[1])

@@ -55,6 +55,31 @@ def test_calibrate_writes_parameters_summary_and_report(calibrated, twin_csv):
         open(twin_csv).readlines()) - 1
     for name in ("torque_speed.png", "residuals.png", "psd_fit.png", "summary.md"):
         assert (report / name).stat().st_size > 0
+    # Enough cycles: their statistics are reported. The twin's cycles are 1-3 s of stick and
+    # 3-7 s of slip (synthetic_record's defaults).
+    cycles = summary["cycles"]
+    assert cycles["n_cycles"] >= 3 and "skipped" not in cycles
+    assert 5.0 < cycles["mean_period_s"] < 9.0 and 1.0 < cycles["mean_stick_s"] < 3.0
+    assert parameters.metadata["n_cycles"] == cycles["n_cycles"]
+
+
+def test_noise_floor_is_reported_and_kept_out_of_the_eta_psd(calibrated):
+    out, summary_path, report = calibrated
+    parameters = ModelParameters.read(out)
+    psd = json.loads(summary_path.read_text())["psd"]
+    noise = psd["noise"]
+    assert noise["fitted"] and noise["psd_per_hz"] > 0.0 and not noise["at_lower_bound"]
+    # The twin's sensor noise is 0.5 % of the RMS torque (~60 N m); what T / T_law - 1 shows
+    # also holds the law's misfit, so the equivalent white noise is larger, but of that order.
+    assert 30.0 < psd["torque_noise_Nm"] < 500.0
+    assert parameters.metadata["torque_noise_Nm"] == pytest.approx(psd["torque_noise_Nm"])
+    assert parameters.metadata["psd_noise_psd_per_Hz"] == pytest.approx(noise["psd_per_hz"])
+    # [psd] (what simulations read) is the eta part alone: at Nyquist (25 Hz) it lies below the
+    # floor, which a PSD with the floor folded in never could.
+    for name, value in psd["parameters"].items():
+        assert parameters.psd.values[name] == pytest.approx(value)
+    assert float(parameters.psd(np.array([25.0]))[0]) < noise["psd_per_hz"]
+    assert "torque noise" in (report / "summary.md").read_text()
 
 
 def test_calibrated_file_round_trips_into_simulate(calibrated):
@@ -111,22 +136,48 @@ def test_real_lab_record_mat_and_csv_agree(lab_data_dir):
         assert mat.params_[name] == pytest.approx(csv.params_[name], rel=1e-5)
 
 
-def test_records_without_full_stick_calibrate_with_min_cycles_zero(tmp_path):
-    """The paper's printed law never fully sticks: the default check refuses such a record and
-    says how to accept it; ``--min-cycles 0`` (what ``drillid diagnose`` prints) fits it."""
-    from drillid import synth
-
+def test_record_without_stick_calibrates_on_defaults(tmp_path):
+    """A torsional oscillation that never sticks has no cycles: the slip-sample fit needs none,
+    so calibrate works on its defaults and says that the cycle-based outputs are skipped."""
+    frame = synthetic_record(LAW, LAW.parameters.defaults(), duration=120.0, stick=False)
+    assert frame["bit_speed_rad_s"].min() > 1.0  # never sticks
     path = tmp_path / "no_stick.csv"
-    synth.generate(duration=120.0, seed=2).frame.to_csv(path, index=False)
-    refused = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(tmp_path / "a.toml"),
-                                       "--starts", "1"])
+    frame.to_csv(path, index=False)
+    out, summary_path = tmp_path / "P.toml", tmp_path / "S.json"
+    result = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(out),
+                                      "--json", str(summary_path)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(summary_path.read_text())
+    skips = [w for w in summary["warnings"] if "cycle-based outputs" in w and "skipped" in w]
+    assert len(skips) == 1 and "0 complete stick-slip cycle" in skips[0]
+    assert summary["cycles"]["n_cycles"] == 0 and "skipped" in summary["cycles"]
+    assert "mean_period_s" not in summary["cycles"]
+    parameters = ModelParameters.read(out)
+    assert skips[0] in parameters.metadata["warnings"]
+    assert parameters.values["b0"] == pytest.approx(-3478.0, rel=0.3)
+    assert "warning: only 0 complete stick-slip cycle(s)" in result.output
+    # The mean cycle needs cycles: still a clear error, before any fitting.
+    refused = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(tmp_path / "m.toml"),
+                                       "--target", "mean_cycle"])
     assert refused.exit_code == 2
-    assert "too few stick-slip cycles" in refused.output and "--min-cycles 0" in refused.output
-    out = tmp_path / "b.toml"
-    accepted = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(out), "--starts",
-                                        "1", "--min-cycles", "0"])
-    assert accepted.exit_code == 0, accepted.output
-    assert ModelParameters.read(out).values["b0"] == pytest.approx(-3478.0, rel=0.3)
+    assert "--target mean_cycle" in refused.output and "--target slip" in refused.output
+    assert "Traceback" not in refused.output
     negative = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(out),
                                         "--min-cycles", "-1"])
     assert negative.exit_code == 2 and "--min-cycles" in negative.output
+
+
+def test_synth_then_calibrate_on_defaults(tmp_path):
+    # drillid synth's field record (the paper's printed law never fully sticks, 0.1 s window
+    # smoothing, sensor noise) goes straight into drillid calibrate.
+    record = tmp_path / "rec.csv"
+    made = CliRunner().invoke(cli, ["synth", "--out", str(record), "--duration", "120",
+                                    "--seed", "2"])
+    assert made.exit_code == 0, made.output
+    out, summary_path = tmp_path / "P.toml", tmp_path / "S.json"
+    result = CliRunner().invoke(cli, ["calibrate", str(record), "--out", str(out),
+                                      "--json", str(summary_path)])
+    assert result.exit_code == 0, result.output
+    summary = json.loads(summary_path.read_text())
+    assert summary["cycles"]["n_cycles"] < 3 and "skipped" in summary["cycles"]
+    assert ModelParameters.read(out).values["b0"] == pytest.approx(-3478.0, rel=0.3)

@@ -12,9 +12,10 @@ from drillid.diagnose.crossval import (
     correlation_time,
     required_folds,
 )
-from drillid.diagnose.fitting import FitOutcome, WeightedLawProblem, default_fixed
+from drillid.diagnose.fitting import FitOutcome, WeightedLawProblem
 from drillid.errors import ConfigError
 from drillid.identify.lawfit import prepare_data, synthetic_record
+from drillid.identify.policy import held_fixed
 from drillid.model.law import BitRockLaw
 
 
@@ -87,7 +88,7 @@ def test_weighted_fit_recovers_the_law_from_a_wrong_start() -> None:
     prepared = prepare_data(frame, [])
     # The exponents are held at the truth: with them free the paper's law has a flat ridge
     # (b2, b3, b4, b5 trade off) that says nothing about the weighted fit itself.
-    fixed = {**default_fixed(law, frame), "b3": 0.38, "b4": 0.78, "b5": 1.1}
+    fixed = {**held_fixed(law, frame), "b3": 0.38, "b4": 0.78, "b5": 1.1}
     start = {**truth, "b0": -2000.0, "b2": 3.0, "beta1": 0.05, "beta2": 5.0}
     problem = WeightedLawProblem(law, prepared, fixed, scale_values=start)
     outcome = problem.solve([start])

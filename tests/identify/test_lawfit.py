@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from drillid.bench.reference import law_curve_error
 from drillid.errors import ConfigError, DataError, FitError
 from drillid.identify.lawfit import LawFit, synthetic_record
 from drillid.identify.psdfit import PSDFit, welch_psd
@@ -39,14 +40,17 @@ def test_twin_recovers_the_law_from_a_start_that_is_not_the_answer(realistic_fit
     for name in ("b0", "b2", "b3", "b4", "b5", "beta1"):
         error = fit.std_errors_[name]
         assert abs(fit.params_[name] - TRUTH[name]) < 4.0 * error, name
-    # Stated tolerances (relative): b0, b2 are correlated at 0.999 and move together.
-    tolerance = {"b0": 0.3, "b2": 0.4, "b3": 0.15, "b4": 0.08, "b5": 0.08, "beta1": 0.1}
+    # Stated tolerances (relative): b0, b2 are correlated at 0.999 and move together; b4 and
+    # b5 trade off along the curve (standard errors about 10 % and 7 %).
+    tolerance = {"b0": 0.3, "b2": 0.4, "b3": 0.15, "b4": 0.12, "b5": 0.08, "beta1": 0.1}
     for name, relative in tolerance.items():
         assert fit.params_[name] == pytest.approx(TRUTH[name], rel=relative), name
     # beta2 is NOT recovered from 50 Hz smoothed data: the switch tanh(beta2 a) lasts about
     # one sample at the speed peaks, shorter than the smoothing window, so the fit sees a
     # softer switch (errors in variables). Documented in docs/calibration.md.
     assert 1.0 < fit.params_["beta2"] < TRUTH["beta2"]
+    # The torque curve is right on both branches (the default smoothing's goal: 1 %).
+    assert law_curve_error(TRUTH, fit.params_) < 0.01
     # The torque prediction is right where it matters.
     law_torque = frame.attrs["law_torque"]
     used = fit.data_.used
@@ -77,8 +81,13 @@ def test_fit_reports_correlation_and_identifiability(realistic_fit):
     _, fit = realistic_fit
     assert list(fit.correlation_.index) == fit.free_
     assert np.allclose(np.diag(fit.correlation_.to_numpy()), 1.0)
+    # In the paper's coordinates b0 and b2 are nearly degenerate; in the fit coordinates (the
+    # two amplitudes -b0 and -b0 b2) they are not, and no warning is raised about them.
     assert fit.correlation_.loc["b0", "b2"] > 0.99
-    assert any("b0 and b2 are correlated" in w for w in fit.warnings_)
+    assert abs(fit.fit_correlation_.loc["coulomb_Nm", "speed_Nm"]) < fit.correlation_.loc[
+        "b0", "b2"]
+    assert not any("b0 and b2" in w for w in fit.warnings_)
+    assert fit.condition_number_ < 1e8
     assert np.isnan(fit.std_errors_["b1"]) and fit.params_["b1"] == TRUTH["b1"]
     summary = fit.summary()
     for key in ("parameters", "std_errors", "fit_rmse_Nm", "n_samples_used", "n_samples_masked",
@@ -171,9 +180,12 @@ def test_base_law_and_mean_cycle_target():
     assert np.allclose(fit.predict(speed), base.evaluate(speed, 0.0, truth), rtol=0.03)
 
 
-@register_effect
 class WobScale(Effect):
-    """Test effect: torque proportional to a power of the weight on bit."""
+    """Test effect: torque proportional to a power of the weight on bit.
+
+    Registered only by the ``wob_scale_effect`` fixture, never at import: a registration left
+    in the process-global registry would be an extra candidate in every later diagnosis.
+    """
 
     name = "test_wob_scale"
     summary = "test only: torque scales with (wob / 1000 N)^k"
@@ -184,8 +196,15 @@ class WobScale(Effect):
         return (inputs.channels["wob_N"] / 1000.0) ** p["k"]
 
 
-def test_effects_with_channels_are_fitted_like_the_base_parameters():
-    law = BitRockLaw.named("paper", ["test_wob_scale"])
+@pytest.fixture
+def wob_scale_effect(effect_registry) -> str:
+    """``WobScale`` registered for one test; ``effect_registry`` unregisters it afterwards."""
+    register_effect(WobScale)
+    return WobScale.name
+
+
+def test_effects_with_channels_are_fitted_like_the_base_parameters(wob_scale_effect):
+    law = BitRockLaw.named("paper", [wob_scale_effect])
     assert law.channels == ["wob_N"]
     frame = synthetic_record(LAW, TRUTH, duration=200.0, seed=9)
     rng = np.random.default_rng(9)

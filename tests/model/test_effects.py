@@ -3,6 +3,7 @@ effect files, and the compiled simulator with every law-level effect."""
 
 from __future__ import annotations
 
+import ast
 import math
 from pathlib import Path
 
@@ -10,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+import drillid.model.effects
 from drillid.errors import ConfigError, DataError
 from drillid.model.effects import (
     EFFECTS,
@@ -188,7 +190,77 @@ def test_data_derived_constants_come_from_guess() -> None:
 
 
 # --------------------------------------------------------------------------- registry
-def test_registry_rejects_bad_definitions() -> None:
+def shipped_effect_names() -> list[str]:
+    """Names of the effects the package's own modules register, read from their source.
+
+    Parsed rather than imported so the expectation does not come from the registry under test:
+    every class in ``drillid/model/effects/*.py`` decorated with ``@register_effect`` and its
+    ``name = "..."`` assignment (a module may ship more than one effect: rock_drift.py does).
+    """
+    names = []
+    for path in sorted(Path(drillid.model.effects.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            if not isinstance(node, ast.ClassDef):
+                continue
+            if not any(isinstance(d, ast.Name) and d.id == "register_effect"
+                       for d in node.decorator_list):
+                continue
+            assigned = [stmt.value.value for stmt in node.body
+                        if isinstance(stmt, ast.Assign)
+                        and any(isinstance(t, ast.Name) and t.id == "name" for t in stmt.targets)
+                        and isinstance(stmt.value, ast.Constant)]
+            assert len(assigned) == 1, f"{path.name}: {node.name} has no literal `name`"
+            names.append(assigned[0])
+    return sorted(names)
+
+
+def test_default_candidates_are_exactly_the_shipped_effects() -> None:
+    # An effect left registered by an earlier test would be scored by every later diagnosis;
+    # this fails in whatever order it runs if any test leaks one.
+    shipped = shipped_effect_names()
+    modules = sorted(p.stem for p in Path(drillid.model.effects.__file__).parent.glob("*.py")
+                     if not p.stem.startswith("_") and p.stem != "base")
+    assert modules == ["hysteresis", "rock_drift", "sensor_lag", "stiction", "top_drive",
+                       "viscous", "wob_coupling"]
+    # rock_drift.py ships two effects (time and depth variants).
+    assert shipped == sorted([*modules, "rock_drift_depth"])
+    assert available_effects() == shipped
+
+
+INNER_TEST = """
+from drillid.model.effects import EFFECTS, Effect, register_effect
+from drillid.model.effects.base import available_effects
+
+
+class Leaky(Effect):
+    name = "leak_check_effect"
+    summary = "test only: registered inside a fixture"
+
+
+def test_registers(effect_registry):
+    register_effect(Leaky)
+    assert "leak_check_effect" in EFFECTS
+    assert "leak_check_effect" in available_effects()
+
+
+def test_registers_again(effect_registry):
+    # Same name, same class: would also pass if the first registration leaked, so the outer
+    # test checks the registry after the whole run.
+    register_effect(Leaky)
+"""
+
+
+def test_effect_registry_fixture_restores_the_registry(pytester: pytest.Pytester) -> None:
+    before = dict(EFFECTS)
+    pytester.makeconftest("from tests.conftest import effect_registry  # noqa: F401\n")
+    pytester.makepyfile(test_inner=INNER_TEST)
+    result = pytester.runpytest_inprocess("-q", "-p", "no:cacheprovider")
+    result.assert_outcomes(passed=2)
+    assert EFFECTS == before
+    assert "leak_check_effect" not in available_effects()
+
+
+def test_registry_rejects_bad_definitions(effect_registry) -> None:
     with pytest.raises(ConfigError, match="identifier"):
         @register_effect
         class BadName(Effect):
@@ -218,12 +290,9 @@ def test_registry_rejects_bad_definitions() -> None:
 
 
 @pytest.fixture
-def example_effect():
-    """Load the documented example once per test and unregister it afterwards."""
-    names = load_effect_file(EXAMPLE)
-    yield names
-    for name in names:
-        EFFECTS.pop(name, None)
+def example_effect(effect_registry):
+    """Load the documented example once per test; ``effect_registry`` unregisters it."""
+    return load_effect_file(EXAMPLE)
 
 
 def test_documented_user_effect_loads_and_works(example_effect) -> None:
@@ -234,7 +303,7 @@ def test_documented_user_effect_loads_and_works(example_effect) -> None:
     assert value == pytest.approx(paper_torque(4.0, 1.0) + 3.0 * 16.0, rel=1e-12)
 
 
-def test_broken_effect_files_give_clear_errors(tmp_path: Path) -> None:
+def test_broken_effect_files_give_clear_errors(tmp_path: Path, effect_registry) -> None:
     broken = tmp_path / "broken_effect.py"
     broken.write_text("from drillid.model.effects import Effect\nclass Oops(Effect:\n")
     with pytest.raises(ConfigError, match="failed to import"):
