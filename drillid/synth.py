@@ -56,12 +56,13 @@ from drillid.model.gaussian import GaussianProcess, realization_seed
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PaperPSD
 from drillid.model.string import StringDescription
+from drillid.resources import FIELD_STRING as FIELD_STRING_FILE
+from drillid.resources import resource_path
 from drillid.simulate.runner import SimulationResult, Simulator
 
 logger = logging.getLogger(__name__)
 
-REPOSITORY_ROOT = Path(__file__).resolve().parents[1]
-FIELD_STRING = REPOSITORY_ROOT / "calibration" / "field_string.toml"
+FIELD_STRING = resource_path(FIELD_STRING_FILE)
 
 #: The paper's field operating point: top-drive speed of its field record (section 5).
 FIELD_OMEGA_RAD_S = 12.6

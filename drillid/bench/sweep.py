@@ -21,13 +21,13 @@ from pathlib import Path
 from drillid.model.gaussian import realization_seed
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
+from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 from drillid.sweep.executors import LocalExecutor, available_cores
 from drillid.sweep.plan import SweepConfig, make_tasks, omega_grid
 from drillid.sweep.run import run_sweep
 
 logger = logging.getLogger(__name__)
 
-REPOSITORY = Path(__file__).resolve().parents[2]
 FULL_STUDY_REALIZATIONS = 22 * 500
 FULL_STUDY_TARGET_S = 15 * 60.0
 SCALING_TARGET = 1.8
@@ -35,8 +35,8 @@ MEMORY_TARGET_MB = 2048.0
 
 
 def _model() -> tuple[ModelParameters, StringDescription]:
-    model = ModelParameters.read(REPOSITORY / "calibration" / "paper.toml")
-    string = StringDescription.from_toml(REPOSITORY / "calibration" / "field_string.toml")
+    model = ModelParameters.read(resource_path(PAPER_PARAMETERS))
+    string = StringDescription.from_toml(resource_path(FIELD_STRING))
     return model, string
 
 

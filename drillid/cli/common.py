@@ -13,10 +13,11 @@ import click
 import numpy as np
 
 from drillid.errors import DrillidError
+from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 
 REPOSITORY_ROOT = Path(__file__).resolve().parents[2]
-DEFAULT_STRING = REPOSITORY_ROOT / "calibration" / "field_string.toml"
-DEFAULT_PARAMS = REPOSITORY_ROOT / "calibration" / "paper.toml"
+DEFAULT_STRING = resource_path(FIELD_STRING)
+DEFAULT_PARAMS = resource_path(PAPER_PARAMETERS)
 
 
 def _file_option(flag: str, destination: str, default: Path | None, help: str,

@@ -22,14 +22,14 @@ import click
 from drillid.cli.common import (
     DEFAULT_PARAMS,
     DEFAULT_STRING,
-    REPOSITORY_ROOT,
     reports_errors,
     write_json,
 )
 from drillid.cli.simulate import format_summary, run_model, run_summary
+from drillid.resources import FIELD_RECORD, resource_path
 
 #: The shipped record the story is told on.
-DEFAULT_RECORD = REPOSITORY_ROOT / "field_data" / "synthetic_field_record.toml"
+DEFAULT_RECORD = resource_path(FIELD_RECORD)
 #: ``--quick``: the first 200 s of the record and 3 folds (enough stick-slip cycles for the
 #: verdict, a fraction of the cost).
 QUICK_WINDOW_S = (0.0, 200.0)

@@ -395,17 +395,12 @@ class Diagnosis:
 
     def prepare(self, data: Measurements | pd.DataFrame, channels: Sequence[str]) -> PreparedData:
         """The record as every model of this diagnosis sees it (same samples for all)."""
+        # The smoothing is chosen with the starting law, the model every candidate is compared
+        # with, holding what its fits hold (b1, its effects' data constants).
         law = self._start_law()
-        extra = sorted(set(channels) - set(law.channels))
-        if extra:
-            # The channels the candidates need are prepared too; the smoothing is chosen with
-            # the starting law, the model every candidate is compared with.
-            first = prepare_data(data, channels, lowpass_hz=self.lowpass_hz,
-                                 margin_s=self.margin_s,
-                                 stick_threshold_rad_s=self.stick_threshold_rad_s)
-        else:
-            first = None
-        selection_fixed = held_fixed(law, None if first is None else first.frame[first.used])
+        first = prepare_data(data, channels, lowpass_hz=self.lowpass_hz, margin_s=self.margin_s,
+                             stick_threshold_rad_s=self.stick_threshold_rad_s)
+        selection_fixed = held_fixed(law, first.frame[first.used])
         smoothing = self.smoothing
         if hasattr(self, "smoothing_") and self.smoothing_.window_s is not None:
             smoothing = self.smoothing_.window_s

@@ -249,16 +249,20 @@ def prepare_data(
         # From the speed before any smoothing of ours, so that every candidate smoothing of
         # one record leaves out the same samples.
         margin_s = default_margin(signals[SPEED], rate, stick_threshold_rad_s)
+    # Phases and the sign of the speed come from the speed before any smoothing of ours: the
+    # stick phases are what the smoothing must not cross, and every smoothing of one record
+    # then sees the same phases.
+    phases = segment_phases(signals[SPEED], stick_threshold_rad_s, sample_rate_hz=rate)
+    positive = signals[SPEED] > 0.0
     smoothed_acceleration = None
     if speed_window_s is not None:
         window = savgol_window(speed_window_s, rate)
         if window > n:
             raise DataError(f"the speed smoothing window ({window} samples) is longer than the "
                             f"record ({n} samples); give a shorter smoothing")
-        stick_phases = segment_phases(signals[SPEED], stick_threshold_rad_s,
-                                      sample_rate_hz=rate).stick
-        signals[SPEED], smoothed_acceleration = smooth_within_slip(signals[SPEED], stick_phases,
+        signals[SPEED], smoothed_acceleration = smooth_within_slip(signals[SPEED], phases.stick,
                                                                    window, rate)
+        positive &= signals[SPEED] > 0.0
     if ACCELERATION in frame.columns:
         acceleration = fill_gaps(frame[ACCELERATION].to_numpy(dtype=float),
                                  np.isfinite(frame[ACCELERATION].to_numpy(dtype=float)))
@@ -268,8 +272,6 @@ def prepare_data(
         acceleration = bit_acceleration(time, signals[SPEED], window_s=acceleration_window_s)
     slip = slip_mask(measurements, margin_s=margin_s, threshold_rad_s=stick_threshold_rad_s,
                      columns=columns)
-    phases = segment_phases(signals[SPEED], stick_threshold_rad_s, sample_rate_hz=rate)
-    positive = signals[SPEED] > 0.0
     used = slip & positive
     if mask is not None:
         mask = np.asarray(mask, dtype=bool)

@@ -33,7 +33,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -45,6 +45,7 @@ from drillid.identify.lawfit import (
     PreparedData,
     prepare_data,
     savgol_window,
+    smooth_within_slip,
     starting_values,
 )
 from drillid.identify.problem import LawProblem, LawSamples
@@ -188,7 +189,16 @@ def _candidate_windows(rate: float, period: float,
     return kept or [shortest]
 
 
-def select_smoothing(
+def select_smoothing(*args: Any, **kwargs: Any) -> Smoothing:
+    """Choose the speed smoothing window by the fit of ``law`` (module docstring).
+
+    Parameters: those of :func:`_select` (data, law, fixed, lowpass_hz, margin_s,
+    stick_threshold_rad_s, mask, candidates, samples).
+    """
+    return _select(*args, **kwargs)[0]
+
+
+def _select(
     data: Measurements | pd.DataFrame,
     law: BitRockLaw,
     fixed: Mapping[str, float],
@@ -199,8 +209,8 @@ def select_smoothing(
     mask: np.ndarray | None = None,
     candidates: Sequence[float] | None = None,
     samples: int = SELECTION_SAMPLES,
-) -> Smoothing:
-    """Choose the speed smoothing window by the fit of ``law`` (module docstring).
+) -> tuple[Smoothing, PreparedData]:
+    """The choice of :func:`select_smoothing` and the record prepared with it.
 
     Parameters
     ----------
@@ -224,9 +234,16 @@ def select_smoothing(
     noise = speed_noise(raw.speed, raw.used)
     period = dominant_period(raw.speed, rate)
     windows = _candidate_windows(rate, period, candidates)
-    longest = prepare_data(data, law.channels, margin_s=margin_s, speed_window_s=max(windows),
-                           **common_kwargs)
-    common = longest.used & raw.used
+    # Each candidate is the raw preparation with the speed and acceleration re-smoothed (the
+    # stick phases, the margin and the masks do not depend on the window), so the record is
+    # prepared once.
+    smoothed = {}
+    for window_s in windows:
+        speed, acceleration = smooth_within_slip(raw.speed, raw.stick,
+                                                 savgol_window(window_s, rate), rate)
+        smoothed[window_s] = replace(raw, speed=speed, acceleration=acceleration,
+                                     used=raw.used & (speed > 0.0))
+    common = np.logical_and.reduce([candidate.used for candidate in smoothed.values()])
     n_common = int(common.sum())
     if n_common < 50:
         raise DataError(
@@ -239,9 +256,7 @@ def select_smoothing(
     scale = float(np.sqrt(np.mean(torque**2)))
     table = []
     for window_s in windows:
-        prepared = prepare_data(data, law.channels, margin_s=margin_s, speed_window_s=window_s,
-                                **common_kwargs)
-        rmse = _candidate_rmse(law, fixed, prepared, positions, torque, scale)
+        rmse = _candidate_rmse(law, fixed, smoothed[window_s], positions, torque, scale)
         table.append({"window_s": float(window_s),
                       "window_samples": savgol_window(window_s, rate), "rmse_Nm": rmse})
     scored = [row for row in table if math.isfinite(row["rmse_Nm"])]
@@ -252,7 +267,9 @@ def select_smoothing(
     logger.info("speed smoothing: window %.3g s (%d samples) chosen from %s", best["window_s"],
                 best["window_samples"],
                 ", ".join(f"{r['window_s']:g} s: {r['rmse_Nm']:.4g} N m" for r in table))
-    return Smoothing("auto", best["window_s"], int(best["window_samples"]), table, noise, period)
+    choice = Smoothing("auto", best["window_s"], int(best["window_samples"]), table, noise,
+                       period)
+    return choice, smoothed[best["window_s"]]
 
 
 def _candidate_rmse(law: BitRockLaw, fixed: Mapping[str, float], prepared: PreparedData,
@@ -303,7 +320,8 @@ def prepare_smoothed(
                            period_s=dominant_period(prepared.speed, prepared.sample_rate_hz))
         return prepared, choice
     if smoothing == "auto":
-        choice = select_smoothing(data, law, fixed, **kwargs)
+        choice, prepared = _select(data, law, fixed, **kwargs)
+        return prepared, choice
     else:
         try:
             window_s = float(smoothing)

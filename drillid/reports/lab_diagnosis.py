@@ -78,6 +78,8 @@ def write_report(data_dir: Path | None = None, docs_dir: Path | None = None,
         "models scored (each model is fitted on the whole record and on every fold)"
         + ("." if not unconverged else "; the others keep the best point found and say so "
            "below."), "",
+        "Preprocessing (chosen from the record with the base law at step 0 and kept for every "
+        f"step): {payload['steps'][0]['diagnosis']['preprocessing']['description']}.", "",
         steps_markdown(payload, f"figures/{figure.name}"), "",
     ]
     for index, step in enumerate(payload["steps"]):

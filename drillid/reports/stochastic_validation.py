@@ -19,6 +19,7 @@ import numpy as np
 from drillid.model.params_io import ModelParameters
 from drillid.model.psd import PaperPSD
 from drillid.model.string import StringDescription
+from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 from drillid.sweep.executors import LocalExecutor, available_cores
 from drillid.sweep.plan import SweepConfig, omega_grid
 from drillid.sweep.run import run_sweep
@@ -26,7 +27,6 @@ from drillid.sweep.stats import crossing_speed, wilson_interval
 
 logger = logging.getLogger(__name__)
 
-REPOSITORY = Path(__file__).resolve().parents[2]
 PAPER_OMEGA_5PCT = 20.5
 PAPER_P_AT_20_5 = 0.05
 PAPER_DETERMINISTIC_THRESHOLD = 16.0
@@ -60,8 +60,8 @@ def stochastic_section(quick: bool = False) -> str:
     20.5 rad/s, 200 samples x 2000 s, and a 100-sample noise check (about 5 minutes on 2
     idle cores).
     """
-    model = ModelParameters.read(REPOSITORY / "calibration" / "paper.toml")
-    string = StringDescription.from_toml(REPOSITORY / "calibration" / "field_string.toml")
+    model = ModelParameters.read(resource_path(PAPER_PARAMETERS))
+    string = StringDescription.from_toml(resource_path(FIELD_STRING))
     if quick:
         omegas = [6.0, 9.0, 12.0, 15.0, 18.0, PAPER_OMEGA_5PCT, 24.0, 27.0]
         samples, duration, noise_samples = 20, 1000.0, 10

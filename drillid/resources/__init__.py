@@ -1,0 +1,41 @@
+"""Files shipped inside the package: the paper's string and parameters, the shipped record.
+
+``calibration/`` and ``field_data/`` in the repository are the human-readable copies; these are
+what an installed drillid reads (``pip install .`` puts no repository beside it), so every
+command runs on its defaults from any folder. A test asserts that both copies are equal.
+"""
+
+from __future__ import annotations
+
+from importlib.resources import files
+from pathlib import Path
+
+from drillid.errors import ConfigError
+
+__all__ = ["FIELD_RECORD", "FIELD_STRING", "PAPER_PARAMETERS", "SHIPPED", "resource_path"]
+
+#: The paper's field string (Table 1), as ``calibration/field_string.toml``.
+FIELD_STRING = "field_string.toml"
+#: The paper's printed law and PSD, as ``calibration/paper.toml``.
+PAPER_PARAMETERS = "paper.toml"
+#: The shipped synthetic field record's data card (its CSV sits beside it).
+FIELD_RECORD = "synthetic_field_record.toml"
+#: Every shipped file and its human-readable copy in the repository.
+SHIPPED = {
+    FIELD_STRING: "calibration/field_string.toml",
+    PAPER_PARAMETERS: "calibration/paper.toml",
+    FIELD_RECORD: "field_data/synthetic_field_record.toml",
+    "synthetic_field_record.csv": "field_data/synthetic_field_record.csv",
+}
+
+
+def resource_path(name: str) -> Path:
+    """Path of the shipped file ``name`` (one of :data:`SHIPPED`)."""
+    if name not in SHIPPED:
+        raise ConfigError(f"no shipped file {name!r}; shipped: {', '.join(sorted(SHIPPED))}")
+    entry = files(__name__) / name
+    if not entry.is_file():
+        raise ConfigError(f"the shipped file {name} is missing from the installed package "
+                          f"({entry}); reinstall drillid")
+    # setuptools installs package data as plain files, so the resource has a real path.
+    return Path(str(entry))
