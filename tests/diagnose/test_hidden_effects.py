@@ -32,8 +32,9 @@ IDENTIFIABLE = ["stiction", "rock_drift", "rock_drift_depth", "wob_coupling", "s
 #: Hidden truths stronger than the generator's default, with the reason. At 5x the paper's eta
 #: the default 60-ms lag is at the edge of what any detector could see: realigning the torque
 #: channel by the *true* lag removes about 2 % of the refitted paper law's cross-validated
-#: mean-square error (the threshold) and the first-order lag almost nothing, while for 150 ms (a trailing 0.3-s average on the torque channel alone) it removes
-#: more than the 2 % threshold (both asserted by
+#: mean-square error (the threshold) and the first-order lag almost nothing, while for 150 ms
+#: (a trailing 0.3-s average on the torque channel alone) it removes clearly more than the 2 %
+#: threshold (both asserted by
 #: test_exact_realignment_bounds_what_any_detector_can_see_at_5x_eta). The suite hides 150 ms
 #: there; its first-order estimate is biased low (asserted below; see
 #: drillid.model.effects.sensor_lag, Validity).
