@@ -478,6 +478,8 @@ class Diagnosis:
         channels = sorted({c for name in offered for c in get_effect(name).requires
                            if get_effect(name).level == "law"} | set(law.channels))
         self.law_ = law
+        # A refit chooses its own smoothing (prepare() reuses a fitted one, for guess()).
+        self.__dict__.pop("smoothing_", None)
         self.data_ = self.prepare(data, channels)
         if self.data_.used.sum() < 100:
             raise DataError(
