@@ -10,6 +10,7 @@ here find the slip phases, estimate the acceleration the law needs, and build th
 from __future__ import annotations
 
 import logging
+import math
 from typing import TYPE_CHECKING, Literal, NamedTuple
 
 import numpy as np
@@ -144,8 +145,7 @@ def bit_acceleration(
             "the Savitzky-Golay derivative needs uniform sampling; resample first "
             "(load_measurements(..., resample_hz=...)) or use method='spline'"
         )
-    window = max(polyorder + 2, int(round(window_s * rate)))
-    window += 1 - window % 2
+    window = savgol_window(window_s, rate, polyorder)
     if window > speed.size:
         raise DataError(
             f"Savitzky-Golay window of {window} samples is longer than the signal "
@@ -513,3 +513,62 @@ def slip_mask(
     if margin > 0 and near_stick.any():
         near_stick = maximum_filter1d(near_stick.astype(np.uint8), 2 * margin + 1) > 0
     return usable & ~near_stick
+
+
+def savgol_window(window_s: float, sample_rate_hz: float, polyorder: int = 3) -> int:
+    """Odd Savitzky-Golay window length [samples] of ``window_s``, at least ``polyorder + 2``."""
+    if not (math.isfinite(window_s) and window_s > 0):
+        raise DataError(f"the smoothing window must be a positive time [s], got {window_s!r}")
+    window = max(polyorder + 2, int(round(window_s * sample_rate_hz)))
+    return window + 1 - window % 2
+
+
+def smooth_within_slip(speed: np.ndarray, stick: np.ndarray, window: int,
+                       sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Savitzky-Golay (cubic) speed and acceleration, each slip phase filtered on its own.
+
+    A window that straddled a stick corner would smear the stick (speed zero, the law not in
+    force) into the slip samples next to it, exactly where a static peak or the fast start of
+    slip shows; filtering each slip run separately, with polynomial fits at its ends
+    (``mode="interp"``), keeps the corner sharp, so the stick margin need not grow with the
+    window. Runs shorter than the window get the longest odd window they hold (at least 5
+    samples), or central differences. Stick samples keep their values (the fit never uses
+    them) and a zero acceleration.
+    """
+    speed = np.asarray(speed, dtype=float)
+    smoothed = speed.copy()
+    acceleration = np.zeros_like(speed)
+    slip = ~np.asarray(stick, dtype=bool)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], slip.astype(np.int8), [0]])))
+    delta = 1.0 / sample_rate_hz
+    for first, last in zip(edges[::2], edges[1::2], strict=True):
+        part = speed[first:last]
+        length = min(window, part.size - (1 - part.size % 2))
+        if length >= 5:
+            smoothed[first:last] = savgol_filter(part, length, 3, mode="interp")
+            acceleration[first:last] = savgol_filter(part, length, 3, deriv=1, delta=delta,
+                                                     mode="interp")
+        elif part.size >= 2:
+            acceleration[first:last] = np.gradient(part, delta)
+    return smoothed, acceleration
+
+
+def white_noise_std(signal: np.ndarray, groups: np.ndarray | None = None) -> float:
+    """Standard deviation of the white noise on a sampled signal, from its second differences.
+
+    The second difference of a smooth signal sampled fast is nearly zero, while white noise of
+    standard deviation ``s`` gives second differences of standard deviation ``s sqrt(6)``; the
+    median absolute deviation keeps turning points and glitches from inflating it. ``groups``
+    labels contiguous runs (a second difference across two runs, e.g. over a stick phase that
+    was left out, is not noise); None: one run. NaN with fewer than 10 differences.
+    """
+    signal = np.asarray(signal, dtype=float)
+    second = signal[2:] - 2.0 * signal[1:-1] + signal[:-2]
+    if groups is not None:
+        groups = np.asarray(groups)
+        same = (groups[2:] == groups[1:-1]) & (groups[1:-1] == groups[:-2])
+        second = second[same]
+    if second.size < 10:
+        return math.nan
+    mad = float(np.median(np.abs(second - np.median(second))))
+    return 1.4826 * mad / math.sqrt(6.0)

@@ -408,7 +408,8 @@ class Diagnosis:
                                      lowpass_hz=self.lowpass_hz,
                                      acceleration_window_s=self.acceleration_window_s,
                                      margin_s=self.margin_s,
-                                     stick_threshold_rad_s=self.stick_threshold_rad_s)
+                                     stick_threshold_rad_s=self.stick_threshold_rad_s,
+                                     raw=first)
         self.smoothing_ = choice
         prepared = prepare_data(data, channels, lowpass_hz=self.lowpass_hz,
                                 acceleration_window_s=self.acceleration_window_s,

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import find_peaks
 
+from drillid.data.preprocess import white_noise_std
 from drillid.errors import DataError
 
 logger = logging.getLogger(__name__)
@@ -153,13 +154,10 @@ def _runs(time: np.ndarray) -> list[np.ndarray]:
 
 
 def _speed_noise(speed: np.ndarray, runs: list[np.ndarray]) -> float:
-    # Differences within runs only (a jump across a stick phase is not noise); the MAD of the
-    # differences is insensitive to the slip's own slope and to spikes, and a difference of
-    # two white samples has sqrt(2) times their deviation.
-    differences = np.concatenate([np.diff(speed[run]) for run in runs if run.size > 1] or
-                                 [np.zeros(1)])
-    mad = np.median(np.abs(differences - np.median(differences)))
-    return float(mad / 0.6745 / math.sqrt(2.0))
+    # Within runs only: a jump across a stick phase is not noise.
+    labels = np.concatenate([np.full(run.size, k) for k, run in enumerate(runs)])
+    noise = white_noise_std(speed, labels)
+    return 0.0 if not math.isfinite(noise) else noise
 
 
 def _acceleration_sign(speed, time, runs, acceleration) -> np.ndarray:

@@ -49,7 +49,6 @@ from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
-from scipy.signal import savgol_filter
 
 from drillid.data.checks import fill_gaps, sampling_rate
 from drillid.data.load import Measurements
@@ -57,9 +56,11 @@ from drillid.data.preprocess import (
     bit_acceleration,
     lowpass,
     mean_cycle,
+    savgol_window,
     segment_cycles,
     segment_phases,
     slip_mask,
+    smooth_within_slip,
 )
 from drillid.errors import ConfigError, DataError, FitError
 from drillid.identify.policy import (
@@ -290,44 +291,6 @@ def prepare_data(
         reasons=reasons, sample_rate_hz=rate, stick=phases.stick,
         threshold_rad_s=phases.threshold_rad_s, valid=valid_fit, margin_s=float(margin_s),
     )
-
-
-def savgol_window(window_s: float, sample_rate_hz: float) -> int:
-    """Odd Savitzky-Golay window length [samples] of ``window_s``, at least 5 (cubic)."""
-    if not (math.isfinite(window_s) and window_s > 0):
-        raise ConfigError(f"the smoothing window must be a positive time [s], got {window_s!r}")
-    window = max(5, int(round(window_s * sample_rate_hz)))
-    return window + 1 - window % 2
-
-
-def smooth_within_slip(speed: np.ndarray, stick: np.ndarray, window: int,
-                       sample_rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
-    """Savitzky-Golay (cubic) speed and acceleration, each slip phase filtered on its own.
-
-    A window that straddled a stick corner would smear the stick (speed zero, the law not in
-    force) into the slip samples next to it, exactly where a static peak or the fast start of
-    slip shows; filtering each slip run separately, with polynomial fits at its ends
-    (``mode="interp"``), keeps the corner sharp, so the stick margin need not grow with the
-    window. Runs shorter than the window get the longest odd window they hold (at least 5
-    samples), or central differences. Stick samples keep their values (the fit never uses
-    them) and a zero acceleration.
-    """
-    speed = np.asarray(speed, dtype=float)
-    smoothed = speed.copy()
-    acceleration = np.zeros_like(speed)
-    slip = ~np.asarray(stick, dtype=bool)
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], slip.astype(np.int8), [0]])))
-    delta = 1.0 / sample_rate_hz
-    for first, last in zip(edges[::2], edges[1::2], strict=True):
-        part = speed[first:last]
-        length = min(window, part.size - (1 - part.size % 2))
-        if length >= 5:
-            smoothed[first:last] = savgol_filter(part, length, 3, mode="interp")
-            acceleration[first:last] = savgol_filter(part, length, 3, deriv=1, delta=delta,
-                                                     mode="interp")
-        elif part.size >= 2:
-            acceleration[first:last] = np.gradient(part, delta)
-    return smoothed, acceleration
 
 
 # ---------------------------------------------------------------------------------- fit
@@ -592,8 +555,8 @@ class LawFit:
         if hasattr(self, "smoothing_") and self.smoothing_.window_s is not None:
             smoothing = self.smoothing_.window_s
         elif smoothing == "auto":
-            # Outside fit() (guess, predict on another record) the choice needs a fit; the
-            # default there is the shortest candidate window, which costs nothing.
+            # Before fit() (guess on raw data) there is no choice yet and making one needs fits:
+            # the speed as given, as in any preparation without smoothing.
             smoothing = None
         prepared, _ = prepare_smoothed(
             data, law, {}, smoothing, lowpass_hz=self.lowpass_hz,
@@ -694,7 +657,7 @@ class LawFit:
         prepared, smoothing = prepare_smoothed(
             data, law, fixed, self.smoothing, lowpass_hz=self.lowpass_hz,
             acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
-            stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask,
+            stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask, raw=first_look,
         )
         self.smoothing_ = smoothing
         self.law_ = law
@@ -806,8 +769,6 @@ class LawFit:
         # paper's parameters by the delta method.
         jacobian = jacobian_z / problem.scales[None, :]
         self.fit_names_ = list(problem.fit_names)
-        self._problem_ = problem
-        self._z_hat = z_hat
         self.residuals_ = residual
         self.fit_rmse_Nm_ = float(np.sqrt(np.mean(residual**2)))
         self.n_samples_used_ = int(n) if self.target == "slip" else int(prepared.used.sum())

@@ -40,14 +40,9 @@ import numpy as np
 import pandas as pd
 
 from drillid.data.load import Measurements
+from drillid.data.preprocess import savgol_window, smooth_within_slip, white_noise_std
 from drillid.errors import ConfigError, DataError, FitError
-from drillid.identify.lawfit import (
-    PreparedData,
-    prepare_data,
-    savgol_window,
-    smooth_within_slip,
-    starting_values,
-)
+from drillid.identify.lawfit import PreparedData, prepare_data, starting_values
 from drillid.identify.problem import LawProblem, LawSamples
 from drillid.model.law import BitRockLaw
 
@@ -121,20 +116,11 @@ class Smoothing:
 
 
 def speed_noise(speed: np.ndarray, used: np.ndarray) -> float:
-    """White-noise level of the measured speed [rad/s] from its second differences.
-
-    The second difference of a smooth signal sampled fast is nearly zero, while white noise of
-    standard deviation ``s`` gives second differences of standard deviation ``s sqrt(6)``; the
-    median absolute deviation keeps turning points and glitches from inflating it.
-    """
-    speed = np.asarray(speed, dtype=float)
-    second = speed[2:] - 2.0 * speed[1:-1] + speed[:-2]
-    keep = np.asarray(used, dtype=bool)[1:-1]
-    values = second[keep]
-    if values.size < 10:
-        return math.nan
-    mad = float(np.median(np.abs(values - np.median(values))))
-    return 1.4826 * mad / math.sqrt(6.0)
+    """White-noise level of the measured speed [rad/s] over the usable samples
+    (:func:`drillid.data.preprocess.white_noise_std`, each usable run on its own)."""
+    used = np.asarray(used, dtype=bool)
+    runs = np.cumsum(np.concatenate([[0], np.diff(used.astype(np.int8)) != 0]))
+    return white_noise_std(np.asarray(speed, dtype=float)[used], runs[used])
 
 
 def dominant_period(speed: np.ndarray, sample_rate_hz: float) -> float:
@@ -209,6 +195,7 @@ def _select(
     mask: np.ndarray | None = None,
     candidates: Sequence[float] | None = None,
     samples: int = SELECTION_SAMPLES,
+    raw: PreparedData | None = None,
 ) -> tuple[Smoothing, PreparedData]:
     """The choice of :func:`select_smoothing` and the record prepared with it.
 
@@ -229,7 +216,8 @@ def _select(
     """
     common_kwargs = {"lowpass_hz": lowpass_hz, "stick_threshold_rad_s": stick_threshold_rad_s,
                      "mask": mask}
-    raw = prepare_data(data, law.channels, margin_s=margin_s, **common_kwargs)
+    if raw is None:
+        raw = prepare_data(data, law.channels, margin_s=margin_s, **common_kwargs)
     rate = raw.sample_rate_hz
     noise = speed_noise(raw.speed, raw.used)
     period = dominant_period(raw.speed, rate)
@@ -304,11 +292,14 @@ def prepare_smoothed(
     margin_s: float | None = None,
     stick_threshold_rad_s: float | None = None,
     mask: np.ndarray | None = None,
+    raw: PreparedData | None = None,
 ) -> tuple[PreparedData, Smoothing]:
     """The record prepared for a fit of ``law`` with ``smoothing`` resolved.
 
     ``smoothing``: ``"auto"`` (:func:`select_smoothing`), a window in seconds, or None (the
-    speed as given, acceleration over ``acceleration_window_s``).
+    speed as given, acceleration over ``acceleration_window_s``). ``raw``: the record already
+    prepared without smoothing with the same options and ``law.channels`` (saves preparing it
+    again for the choice).
     """
     kwargs = {"lowpass_hz": lowpass_hz, "margin_s": margin_s,
               "stick_threshold_rad_s": stick_threshold_rad_s, "mask": mask}
@@ -320,7 +311,7 @@ def prepare_smoothed(
                            period_s=dominant_period(prepared.speed, prepared.sample_rate_hz))
         return prepared, choice
     if smoothing == "auto":
-        choice, prepared = _select(data, law, fixed, **kwargs)
+        choice, prepared = _select(data, law, fixed, raw=raw, **kwargs)
         return prepared, choice
     else:
         try:
