@@ -22,12 +22,12 @@ shared, so 30 000 samples cost Ipopt iterations in compiled-graph evaluation, no
 the weights are the NLP's parameter, so the same solver serves every start and every bootstrap
 replicate. Parameters are optimised in the fit coordinates of :mod:`drillid.identify.problem`
 (the amplitudes ``-b0`` and ``-b0 b2`` replace ``b0`` and ``b2``), normalised by their typical
-magnitudes, the speed smoothing is chosen from the record
-(:mod:`drillid.identify.preprocessing`), the objective is the mean squared residual divided
-by the mean squared torque, and ``0 < b4 < b5`` is a constraint ``b5 - b4 >= 1e-3``. The
-Hessian is Gauss-Newton by default, with one retry with the exact Hessian when it does not converge. Several
-deterministic starts (the data-driven :meth:`LawFit.guess` and log-normal perturbations of it
-with a fixed seed) are solved; the lowest objective wins.
+magnitudes; the speed smoothing is chosen from the record
+(:mod:`drillid.identify.preprocessing`); the objective is the mean squared residual divided
+by the mean squared torque; ``0 < b4 < b5`` is a constraint ``b5 - b4 >= 1e-3``. The Hessian
+is Gauss-Newton by default, with one retry with the exact Hessian when it does not converge.
+Several deterministic starts (the data-driven :meth:`LawFit.guess` and log-normal
+perturbations of it with a fixed seed) are solved; the lowest objective wins.
 
 ``b1`` (steepness of the Coulomb term at zero speed) changes the torque only for
 ``|w| < ~3 / b1``: for the paper's ``b1 = 938`` that is below 0.003 rad/s, deep inside the stick
