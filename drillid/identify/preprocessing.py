@@ -175,13 +175,14 @@ def _candidate_windows(rate: float, period: float,
     return kept or [shortest]
 
 
-def select_smoothing(*args: Any, **kwargs: Any) -> Smoothing:
+def select_smoothing(data: Measurements | pd.DataFrame, law: BitRockLaw,
+                     fixed: Mapping[str, float], **options: Any) -> Smoothing:
     """Choose the speed smoothing window by the fit of ``law`` (module docstring).
 
-    Parameters: those of :func:`_select` (data, law, fixed, lowpass_hz, margin_s,
-    stick_threshold_rad_s, mask, candidates, samples).
+    ``options`` are the keyword options of :func:`_select` (``lowpass_hz``, ``margin_s``,
+    ``stick_threshold_rad_s``, ``mask``, ``candidates``, ``samples``, ``raw``).
     """
-    return _select(*args, **kwargs)[0]
+    return _select(data, law, fixed, **options)[0]
 
 
 def _select(
