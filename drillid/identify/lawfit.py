@@ -90,9 +90,9 @@ ACCELERATION = "bit_acceleration_rad_s2"
 REQUIRED = (TIME, SPEED, TORQUE)
 #: Longest time left out on each side of every stick phase [s]. Field records are often
 #: smoothed by a window of 0.1-0.2 s, which leaks the stick torque and the stick's zero speed
-#: into the slip samples next to it (measured on a twin with a 5-sample moving average at
-#: 50 Hz: 1.1 % off the true torque curve with 0.05 s, 0.6 % with 0.15 s; on unsmoothed twins
-#: both give 0.26-0.36 %).
+#: into the slip samples next to it (on a twin with a 5-sample moving average at 50 Hz the
+#: fitted curve is 1.10 % off the truth with 0.05 s, 0.64 % with 0.15 s: the command is in
+#: docs/calibration.md, "What is left out, and why").
 STICK_MARGIN_S = 0.15
 #: The default margin is also at most this fraction of the median slip duration (a lab rig
 #: slips for about 0.3 s: 0.15 s on each side would leave almost nothing), and at least

@@ -74,3 +74,14 @@ def test_hopeless_records_get_a_message_naming_what_they_lack(kind: str, message
     assert result.exit_code == 2, result.output
     assert message in result.output, result.output
     assert not (tmp_path / "p.toml").exists()
+
+
+@pytest.mark.parametrize("value", ["fast", "-1", "0"])
+def test_a_bad_smoothing_is_refused_with_the_allowed_values(value: str, tmp_path: Path) -> None:
+    record = _hopeless("constant_speed", tmp_path)  # never read: the option fails first
+    result = CliRunner().invoke(cli, ["calibrate", str(record), "--smoothing", value, "--out",
+                                      str(tmp_path / "p.toml")])
+    assert result.exit_code == 2, result.output
+    assert "--smoothing" in result.output
+    assert "auto, none or a window in seconds" in result.output or "positive time" in (
+        result.output)
