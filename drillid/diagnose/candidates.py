@@ -73,15 +73,20 @@ from drillid.diagnose.crossval import (
 from drillid.diagnose.fitting import FitOutcome, WeightedLawProblem
 from drillid.errors import ConfigError, DataError, DrillidError, FitError
 from drillid.identify.lawfit import PreparedData, prepare_data, starting_values
-from drillid.identify.policy import CONDITION_LIMIT, CORRELATION_LIMIT, bound_side, held_fixed
+from drillid.identify.policy import (
+    CORRELATION_LIMIT,
+    bound_side,
+    held_fixed,
+    on_bound_report,
+)
 from drillid.identify.preprocessing import prepare_smoothed
 from drillid.model.effects import available_effects, get_effect
 from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["CONDITION_LIMIT", "CORRELATION_LIMIT", "Diagnosis", "absorption",
-           "applicable_effects", "identifiability"]
+__all__ = ["CORRELATION_LIMIT", "Diagnosis", "absorption", "applicable_effects",
+           "identifiability"]
 
 #: A parameter whose torque sensitivity (normalised units) is below this fraction of the
 #: effect's largest is "undetermined by these data" and left out of the correlation test.
@@ -398,24 +403,19 @@ class Diagnosis:
         # The smoothing is chosen with the starting law, the model every candidate is compared
         # with, holding what its fits hold (b1, its effects' data constants).
         law = self._start_law()
-        first = prepare_data(data, channels, lowpass_hz=self.lowpass_hz, margin_s=self.margin_s,
+        # The record is prepared once, with every channel the candidates need.
+        first = prepare_data(data, channels, lowpass_hz=self.lowpass_hz,
+                             acceleration_window_s=self.acceleration_window_s,
+                             margin_s=self.margin_s,
                              stick_threshold_rad_s=self.stick_threshold_rad_s)
         selection_fixed = held_fixed(law, first.frame[first.used])
         smoothing = self.smoothing
         if hasattr(self, "smoothing_") and self.smoothing_.window_s is not None:
             smoothing = self.smoothing_.window_s
-        _, choice = prepare_smoothed(data, law, selection_fixed, smoothing,
-                                     lowpass_hz=self.lowpass_hz,
-                                     acceleration_window_s=self.acceleration_window_s,
-                                     margin_s=self.margin_s,
-                                     stick_threshold_rad_s=self.stick_threshold_rad_s,
-                                     raw=first)
-        self.smoothing_ = choice
-        prepared = prepare_data(data, channels, lowpass_hz=self.lowpass_hz,
-                                acceleration_window_s=self.acceleration_window_s,
-                                margin_s=self.margin_s,
-                                stick_threshold_rad_s=self.stick_threshold_rad_s,
-                                speed_window_s=choice.window_s)
+        prepared, self.smoothing_ = prepare_smoothed(
+            data, law, selection_fixed, smoothing, lowpass_hz=self.lowpass_hz,
+            acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
+            stick_threshold_rad_s=self.stick_threshold_rad_s, raw=first)
         if self.fit_rate_hz is not None:
             if not (math.isfinite(self.fit_rate_hz) and self.fit_rate_hz > 0):
                 raise ConfigError(f"fit_rate_hz must be positive or None, got {self.fit_rate_hz}")
@@ -466,9 +466,10 @@ class Diagnosis:
 
     @staticmethod
     def _on_bound(problem: WeightedLawProblem, outcome) -> bool:
-        z = outcome.z
-        return bool(np.any(np.isclose(z, problem.lower, rtol=1e-6, atol=1e-9)
-                           | np.isclose(z, problem.upper, rtol=1e-6, atol=1e-9)))
+        # The policy's rule, on the paper's parameters: it also sees b2 on a bound, which in
+        # the fit coordinates is a constraint, not a box.
+        return bool(on_bound_report(outcome.values, problem.free_names, problem.law,
+                                    problem.core.bounds))
 
     def fit(self, data: Measurements | pd.DataFrame) -> Diagnosis:
         """Fit the starting model, score every candidate; returns self."""

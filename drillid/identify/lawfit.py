@@ -138,6 +138,9 @@ class PreparedData:
         Samples not flagged by the loader on the channels the law uses.
     margin_s
         Time left out on each side of every stick phase.
+    acceleration_given
+        The acceleration is the record's own ``bit_acceleration_rad_s2`` column (no
+        smoothing of ours replaces it).
     """
 
     time: np.ndarray
@@ -152,6 +155,7 @@ class PreparedData:
     threshold_rad_s: float
     valid: np.ndarray | None = None
     margin_s: float = math.nan
+    acceleration_given: bool = False
 
     @property
     def frame(self) -> pd.DataFrame:
@@ -292,6 +296,7 @@ def prepare_data(
         torque=signals[TORQUE], channels={c: signals[c] for c in channels}, used=used,
         reasons=reasons, sample_rate_hz=rate, stick=phases.stick,
         threshold_rad_s=phases.threshold_rad_s, valid=valid_fit, margin_s=float(margin_s),
+        acceleration_given=ACCELERATION in frame.columns,
     )
 
 
@@ -638,6 +643,7 @@ class LawFit:
         law = self._law()
         _, bounds = self._settings(law)
         first_look = prepare_data(data, law.channels, lowpass_hz=self.lowpass_hz,
+                                  acceleration_window_s=self.acceleration_window_s,
                                   margin_s=self.margin_s,
                                   stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask)
         if first_look.used.sum() < 10:

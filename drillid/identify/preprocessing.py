@@ -57,6 +57,7 @@ __all__ = [
     "prepare_smoothed",
     "select_smoothing",
     "speed_noise",
+    "with_smoothing",
 ]
 
 #: Candidate Savitzky-Golay windows [s].
@@ -226,12 +227,7 @@ def _select(
     # Each candidate is the raw preparation with the speed and acceleration re-smoothed (the
     # stick phases, the margin and the masks do not depend on the window), so the record is
     # prepared once.
-    smoothed = {}
-    for window_s in windows:
-        speed, acceleration = smooth_within_slip(raw.speed, raw.stick,
-                                                 savgol_window(window_s, rate), rate)
-        smoothed[window_s] = replace(raw, speed=speed, acceleration=acceleration,
-                                     used=raw.used & (speed > 0.0))
+    smoothed = {window_s: with_smoothing(raw, window_s) for window_s in windows}
     common = np.logical_and.reduce([candidate.used for candidate in smoothed.values()])
     n_common = int(common.sum())
     if n_common < 50:
@@ -259,6 +255,23 @@ def _select(
     choice = Smoothing("auto", best["window_s"], int(best["window_samples"]), table, noise,
                        period)
     return choice, smoothed[best["window_s"]]
+
+
+def with_smoothing(raw: PreparedData, window_s: float) -> PreparedData:
+    """``raw`` (prepared without smoothing) with the speed and acceleration smoothed over
+    ``window_s``: what :func:`drillid.identify.lawfit.prepare_data` gives with
+    ``speed_window_s=window_s``, without preparing the record again (the stick phases, the
+    margin and the masks do not depend on the window). A measured acceleration column stays.
+    """
+    rate = raw.sample_rate_hz
+    speed, acceleration = smooth_within_slip(raw.speed, raw.stick,
+                                             savgol_window(window_s, rate), rate)
+    if raw.acceleration_given:
+        acceleration = raw.acceleration
+    positive = (raw.speed > 0.0) & (speed > 0.0)
+    reasons = {**raw.reasons, "non_positive_speed": int((~positive).sum())}
+    return replace(raw, speed=speed, acceleration=acceleration, used=raw.used & positive,
+                   reasons=reasons)
 
 
 def _candidate_rmse(law: BitRockLaw, fixed: Mapping[str, float], prepared: PreparedData,
@@ -304,13 +317,24 @@ def prepare_smoothed(
     """
     kwargs = {"lowpass_hz": lowpass_hz, "margin_s": margin_s,
               "stick_threshold_rad_s": stick_threshold_rad_s, "mask": mask}
-    if smoothing is None or smoothing == "none":
-        prepared = prepare_data(data, law.channels, acceleration_window_s=acceleration_window_s,
-                                **kwargs)
-        choice = Smoothing("none", None, None,
-                           speed_noise_rad_s=speed_noise(prepared.speed, prepared.used),
-                           period_s=dominant_period(prepared.speed, prepared.sample_rate_hz))
+    if smoothing == "auto":
+        choice, prepared = _select(data, law, fixed, raw=raw, **kwargs)
         return prepared, choice
+    if raw is None:
+        raw = prepare_data(data, law.channels, acceleration_window_s=acceleration_window_s,
+                           **kwargs)
+    noise = speed_noise(raw.speed, raw.used)
+    period = dominant_period(raw.speed, raw.sample_rate_hz)
+    if smoothing is None or smoothing == "none":
+        return raw, Smoothing("none", None, None, speed_noise_rad_s=noise, period_s=period)
+    try:
+        window_s = float(smoothing)
+    except (TypeError, ValueError):
+        raise ConfigError(f"smoothing must be 'auto', 'none' or a window in seconds, got "
+                          f"{smoothing!r}") from None
+    prepared = with_smoothing(raw, window_s)
+    return prepared, Smoothing("given", window_s, savgol_window(window_s, raw.sample_rate_hz),
+                               speed_noise_rad_s=noise, period_s=period)
     if smoothing == "auto":
         choice, prepared = _select(data, law, fixed, raw=raw, **kwargs)
         return prepared, choice
