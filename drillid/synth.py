@@ -46,7 +46,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import tomli_w
 
 from drillid import __version__
 from drillid.data.columns import COLUMNS
@@ -58,6 +57,7 @@ from drillid.model.psd import PaperPSD
 from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING as FIELD_STRING_FILE
 from drillid.resources import resource_path
+from drillid.serialize import toml_ready, write_toml
 from drillid.simulate.runner import SimulationResult, Simulator
 
 logger = logging.getLogger(__name__)
@@ -495,22 +495,10 @@ def card_content(data_file: str, how_made: Mapping[str, Any], description: str,
             "synthetic": True,
             "sample_rate_hz": sample_rate_hz,
             "source": f"drillid {__version__} synthetic generator (drillid.synth)",
-            "how_made": _toml_ready(how_made),
+            "how_made": toml_ready(how_made),
         },
         "columns": columns,
     }
-
-
-def _toml_ready(value: Any) -> Any:
-    if isinstance(value, Mapping):
-        return {str(k): _toml_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_toml_ready(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    if value is None:
-        return "none"
-    return value
 
 
 def write_record(
@@ -566,12 +554,10 @@ def write_record(
             "window-average smoothing. Not a measurement."
         )
         content = card_content(path.name, record.how_made, text, rate)
-        card_path.write_text(
-            "# Data card of a SYNTHETIC record (drillid.synth). [data.how_made] says how it was\n"
-            "# made, including any hidden effect: it is for people, analyses read [columns].\n"
-            + tomli_w.dumps(content),
-            encoding="utf-8",
-        )
+        write_toml(card_path, content, header=(
+            "# Data card of a SYNTHETIC record (drillid.synth). [data.how_made] says how it\n"
+            "# was made, including any hidden effect: it is for people, analyses read [columns].\n"
+        ))
     logger.info("wrote %s (%d samples)%s", path, len(record.frame),
                 f" and {card_path}" if card_path else "")
     return path, card_path

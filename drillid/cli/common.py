@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import functools
-import json
-import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import click
-import numpy as np
 
 from drillid.errors import DrillidError
 from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
@@ -84,29 +81,6 @@ def reports_errors(function: Callable) -> Callable:
             raise DrillidCommandError(f"{type(error).__name__}: {error}") from error
 
     return wrapper
-
-
-def to_jsonable(value: Any) -> Any:
-    """Numbers, arrays and dataclass dicts to plain JSON (NaN and inf become null)."""
-    if isinstance(value, dict):
-        return {str(k): to_jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [to_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return to_jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return to_jsonable(value.item())
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, Path):
-        return str(value)
-    return value
-
-
-def write_json(path: str | Path, payload: dict) -> None:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(to_jsonable(payload), indent=2) + "\n")
 
 
 def parse_range(text: str, name: str = "range") -> tuple[float, float, float | None]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import logging
 import math
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -20,6 +19,7 @@ from typing import Any
 
 from drillid.data.units import canonical_unit, si_unit
 from drillid.errors import DataError
+from drillid.serialize import read_toml
 
 logger = logging.getLogger(__name__)
 
@@ -291,12 +291,7 @@ def read_data_card(path: str | Path) -> DataCard:
         ``synthetic``.
     """
     path = Path(path)
-    try:
-        content = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError as error:
-        raise DataError(f"data card {path} does not exist") from error
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
-        raise DataError(f"cannot read data card {path}: {error}") from error
+    content = read_toml(path, "data card", DataError)
     unknown_tables = sorted(set(content) - {"data", "columns"})
     if unknown_tables:
         raise DataError(

@@ -36,19 +36,17 @@ error (``nan`` when unknown) and source::
 from __future__ import annotations
 
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import tomli_w
 
 from drillid import __version__
 from drillid.errors import ConfigError
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PSDModel, psd_from_dict
 from drillid.model.string import StringDescription
+from drillid.serialize import read_toml, write_toml
 
 KIND = "bit-rock parameters"
 
@@ -100,12 +98,7 @@ class ModelParameters:
     @classmethod
     def read(cls, path: str | Path) -> ModelParameters:
         path = Path(path)
-        try:
-            document = tomllib.loads(path.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"parameter file not found: {path}") from None
-        except tomllib.TOMLDecodeError as error:
-            raise ConfigError(f"parameter file {path} is not valid TOML: {error}") from None
+        document = read_toml(path, "parameter file")
         header = document.get("drillid", {})
         if header.get("kind") != KIND:
             raise ConfigError(
@@ -180,10 +173,7 @@ class ModelParameters:
         return document
 
     def write(self, path: str | Path) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(tomli_w.dumps(self.to_document()))
-        return path
+        return write_toml(path, self.to_document())
 
     def apply_to_string(self, string: StringDescription) -> StringDescription:
         """``string`` with the string-level values of the ``[string]`` table (dynamic

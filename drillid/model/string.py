@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
 from pathlib import Path
@@ -22,6 +21,7 @@ import numpy as np
 import scipy.linalg
 
 from drillid.errors import ConfigError
+from drillid.serialize import read_toml
 
 
 @dataclass(frozen=True)
@@ -158,14 +158,7 @@ class StringDescription:
     def from_toml(cls, path: str | Path) -> StringDescription:
         """Read a string description file (see ``calibration/field_string.toml``)."""
         path = Path(path)
-        try:
-            text = path.read_text()
-        except FileNotFoundError:
-            raise ConfigError(f"string description file not found: {path}") from None
-        try:
-            document = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as error:
-            raise ConfigError(f"{path} is not valid TOML: {error}") from None
+        document = read_toml(path, "string description file")
         return cls.from_dict(document, source=str(path))
 
     @classmethod

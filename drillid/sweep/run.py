@@ -31,6 +31,7 @@ import pandas as pd
 from tqdm.auto import tqdm
 
 from drillid.errors import SweepError
+from drillid.serialize import write_json
 from drillid.sweep import stats
 from drillid.sweep.executors import Executor, LocalExecutor
 from drillid.sweep.plan import SweepConfig, default_chunk, make_tasks
@@ -148,7 +149,7 @@ def run_sweep(
     outcome.executor, outcome.workers = executor.name, int(getattr(executor, "workers", 0))
     outcome.document.update(computed=computed, already_stored=done_before, wall_s=wall,
                             executor=executor.name, workers=outcome.workers)
-    _write_json(directory / SUMMARY_FILE, outcome.document)
+    write_json(directory / SUMMARY_FILE, outcome.document)
     return outcome
 
 
@@ -166,7 +167,7 @@ def _deterministic(config: SweepConfig, directory: Path, spec) -> pd.DataFrame:
         rows.append({"omega": omega, "gamma": outcome.gamma, "status": outcome.status,
                      "reason": outcome.reason, "n_stick": outcome.n_stick,
                      "stick_mean_s": outcome.stick_mean_s, "slip_mean_s": outcome.slip_mean_s})
-    _write_json(path, {"config_hash": config.config_hash(), "rows": rows})
+    write_json(path, {"config_hash": config.config_hash(), "rows": rows})
     return pd.DataFrame(rows)
 
 
@@ -223,21 +224,3 @@ def summarize_sweep(directory: str | Path, config: SweepConfig, *, threshold: fl
     return SweepOutcome(directory=directory, config=config, table=table, summary=summary,
                         convergence=convergence, deterministic=deterministic,
                         threshold=threshold, document=document)
-
-
-def _write_json(path: Path, payload: dict[str, Any]) -> None:
-    # The CLI's helper would be the natural choice, but the sweep layer must not import the CLI.
-    def clean(value: Any) -> Any:
-        if isinstance(value, dict):
-            return {str(k): clean(v) for k, v in value.items()}
-        if isinstance(value, list | tuple):
-            return [clean(v) for v in value]
-        if isinstance(value, np.generic):
-            value = value.item()
-        if isinstance(value, float) and not math.isfinite(value):
-            return None
-        return value
-
-    temporary = path.with_name(f".{path.name}.tmp")
-    temporary.write_text(json.dumps(clean(payload), indent=2) + "\n")
-    temporary.replace(path)

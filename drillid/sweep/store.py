@@ -27,6 +27,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from drillid.errors import SweepError
+from drillid.serialize import write_text_atomic
 from drillid.sweep.plan import SweepConfig
 
 logger = logging.getLogger(__name__)
@@ -92,12 +93,12 @@ class ResultStore:
         self.results.mkdir(exist_ok=True)
         self._lock()
         if existing is None:
-            self._write_atomic(self.directory / CONFIG_FILE,
+            write_text_atomic(self.directory / CONFIG_FILE,
                                json.dumps(config.to_document(), indent=2, sort_keys=True) + "\n")
         else:
             document = dict(existing)
             document["samples"] = max(int(existing.get("samples", 0)), config.samples)
-            self._write_atomic(self.directory / CONFIG_FILE,
+            write_text_atomic(self.directory / CONFIG_FILE,
                                json.dumps(document, indent=2, sort_keys=True) + "\n")
         self._remove_temporaries()
         return self
@@ -174,11 +175,6 @@ class ResultStore:
         final = self.results / name
         os.replace(temporary, final)
         return final
-
-    def _write_atomic(self, path: Path, text: str) -> None:
-        temporary = path.with_name(f".{path.name}.tmp")
-        temporary.write_text(text)
-        os.replace(temporary, path)
 
     def _remove_temporaries(self) -> None:
         for leftover in self.results.glob(".*.tmp"):
