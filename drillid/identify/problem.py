@@ -65,7 +65,7 @@ import numpy as np
 from drillid.errors import ConfigError, DataError, FitError
 from drillid.identify.policy import project
 from drillid.model.law import BitRockLaw
-from drillid.simulate.compiler import cache_dir, find_compiler
+from drillid.toolchain import find_compiler, jit_dir
 
 logger = logging.getLogger(__name__)
 
@@ -110,10 +110,8 @@ def jit_options() -> dict[str, Any]:
     if find_compiler() is None:
         logger.warning("no C compiler found: the law fits run without JIT (slower)")
         return {}
-    folder = cache_dir().parent / "jit"
-    folder.mkdir(parents=True, exist_ok=True)
     return {"jit": True, "compiler": "shell",
-            "jit_options": {"flags": ["-O2"], "verbose": False, "directory": str(folder)}}
+            "jit_options": {"flags": ["-O2"], "verbose": False, "directory": str(jit_dir())}}
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ structure (law, effects, scheme, number of modes, input channels) is compiled on
 the numeric constants (string, damping, time step) and parameter values are run-time inputs and
 never trigger a rebuild.
 
-Cache folder: ``$DRILLID_CACHE_DIR`` or ``~/.cache/drillid/kernels``.
+Cache folder: :func:`drillid.toolchain.kernel_cache_dir`.
 """
 
 from __future__ import annotations
@@ -17,7 +17,6 @@ import hashlib
 import logging
 import os
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
@@ -31,30 +30,12 @@ import numpy as np
 
 from drillid.errors import CompileError
 from drillid.simulate.schemes import Kernels
+from drillid.toolchain import find_compiler, kernel_cache_dir
 
 logger = logging.getLogger(__name__)
 
 CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99")
 _loaded: dict[str, CompiledKernels] = {}
-
-
-def cache_dir() -> Path:
-    root = os.environ.get("DRILLID_CACHE_DIR")
-    path = Path(root) if root else Path.home() / ".cache" / "drillid" / "kernels"
-    path.mkdir(parents=True, exist_ok=True)
-    return path
-
-
-def find_compiler() -> str | None:
-    """The C compiler to use: ``$CC`` if set (it may be a missing program), else cc/gcc/clang."""
-    chosen = os.environ.get("CC")
-    if chosen is not None:
-        first = shlex.split(chosen)[0] if chosen.strip() else ""
-        return chosen if first and shutil.which(first) else None
-    for candidate in ("cc", "gcc", "clang"):
-        if shutil.which(candidate):
-            return candidate
-    return None
 
 
 def generate_source(kernels: Kernels) -> str:
@@ -121,7 +102,7 @@ def compile_kernels(kernels: Kernels) -> CompiledKernels:
     ).hexdigest()[:20]
     if key in _loaded:
         return _loaded[key]
-    folder = cache_dir()
+    folder = kernel_cache_dir()
     library_path = folder / f"drillid_{key}.so"
     cached = library_path.exists()
     if not cached:
