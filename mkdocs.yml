@@ -17,6 +17,7 @@ nav:
   - Validation: validation.md
   - Performance: performance.md
   - Benchmarks: benchmarks.md
+  - Architecture: architecture.md
 markdown_extensions:
   - tables
   - toc:

@@ -10,20 +10,33 @@ it says it for humans, in its ``[data.how_made]`` table.
 
 Pipeline (:func:`generate`)
 ---------------------------
-1. Input signals on a 50 Hz grid (``input_dt`` 0.02 s), each from its own child of the seed:
-   ``eta`` from :class:`~drillid.model.gaussian.GaussianProcess` with
-   ``PaperPSD(scale=eta_scale)``; a slowly varying weight on bit (mean 100 kN, a sum of
-   random-phase sinusoids with periods of 1-5 minutes, 8 % standard deviation); depth from a rate
-   of penetration proportional to WOB (15 m/h at the mean WOB) starting at the string length;
-   the top-drive speed, constant ``omega`` unless the hidden effect is ``top_drive`` (then
-   ``omega`` with a 5 % slow set-point wander and a 0.25 Hz controller ripple).
-2. A simulation (:class:`~drillid.simulate.runner.Simulator`, default scheme) of ``warmup_s +
+The hidden effect says what it needs through its hooks (:mod:`drillid.model.effects.base`);
+the generator never asks for an effect by name.
+
+1. Input signals on a 50 Hz grid (``input_dt`` 0.02 s), each from its own child of the seed
+   (:func:`eta_signal`, :func:`input_signals`): ``eta`` from
+   :class:`~drillid.model.gaussian.GaussianProcess` with ``PaperPSD(scale=eta_scale)``; a slowly
+   varying weight on bit (mean 100 kN, a sum of random-phase sinusoids with periods of 1-5
+   minutes, 8 % standard deviation); depth from a rate of penetration proportional to WOB
+   (15 m/h at the mean WOB) starting at the string length; the top-drive speed, constant
+   ``omega`` unless the hidden effect's ``varied_channels`` names it (then ``omega`` with a 5 %
+   slow set-point wander and a 0.25 Hz controller ripple).
+2. True values (:func:`record_laws`, :func:`true_values`, :func:`simulation_values`): the
+   paper's law plus the hidden effect; the string is simulated with the effects that act on the
+   simulation (``acts_on``), a dynamic effect through its ``simulation_inputs``, and the
+   effects' ``clock_parameters`` in simulation time.
+3. A simulation (:class:`~drillid.simulate.runner.Simulator`, default scheme) of ``warmup_s +
    duration`` seconds from rest; the first ``warmup_s`` are dropped (the start-up transient) and
-   the record's time restarts at 0.
-3. Measurement: for ``sensor_lag`` the torque channel is delayed by ``tau`` (interpolated);
-   independent Gaussian white noise is added to every channel (:data:`DEFAULT_NOISE`); then every
-   channel but time is smoothed by a centred moving average over ``smoothing_s`` (an odd number
-   of samples, so the smoothing adds no lag between channels).
+   the record's time restarts at 0 (:func:`record_window`).
+4. Measurement (:func:`measured_channels`, :func:`sensor_record`): an effect that acts on the
+   measurement transforms the recorded channels (``measure``: the sensor lag delays the torque
+   channel by ``tau``, interpolated); independent Gaussian white noise is added to every channel
+   (:data:`DEFAULT_NOISE`); then every channel but time is smoothed by a centred moving average
+   over ``smoothing_s`` (an odd number of samples, so the smoothing adds no lag between
+   channels).
+
+:func:`law_record` is the other twin: no string, a prescribed bit speed and the law's torque
+(the law fit's twin experiments).
 
 Field-likeness
 --------------
@@ -39,7 +52,7 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -50,7 +63,7 @@ import pandas as pd
 from drillid import __version__
 from drillid.data.columns import COLUMNS
 from drillid.errors import ConfigError
-from drillid.model.effects import get_effect
+from drillid.model.effects import Effect, get_effect
 from drillid.model.gaussian import GaussianProcess, realization_seed
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PaperPSD
@@ -58,7 +71,8 @@ from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING as FIELD_STRING_FILE
 from drillid.resources import resource_path
 from drillid.serialize import toml_ready, write_toml
-from drillid.simulate.runner import SimulationResult, Simulator
+from drillid.simulate.result import SimulationResult
+from drillid.simulate.runner import Simulator
 
 logger = logging.getLogger(__name__)
 
@@ -116,6 +130,8 @@ _STREAM_ETA, _STREAM_NOISE, _STREAM_WOB, _STREAM_TOP = range(4)
 RECORD_COLUMNS = (
     "time_s", "bit_speed_rad_s", "torque_on_bit_Nm", "top_speed_rad_s", "wob_N", "depth_m",
 )
+#: The channels the generator makes (:func:`input_signals`); the others are simulated.
+GENERATED_CHANNELS = ("top_speed_rad_s", "wob_N", "depth_m")
 
 
 @dataclass
@@ -244,6 +260,162 @@ def hidden_effects() -> list[str]:
 
 
 # ---------------------------------------------------------------------------------- generator
+def _hidden_effect(hidden: str | None,
+                   hidden_values: Mapping[str, float] | None) -> tuple[Effect | None,
+                                                                        dict[str, float]]:
+    """The hidden effect and its true values (local names), checked against what the
+    generator can make."""
+    if hidden is None:
+        return None, {}
+    effect = get_effect(hidden)  # clear error for an unknown name
+    if hidden in BitRockLaw.named("paper").effect_names:
+        raise ConfigError(
+            f"{hidden} is part of the paper's law already; hide another effect "
+            f"({', '.join(hidden_effects())})"
+        )
+    truth = {**HIDDEN_TRUTH.get(hidden, {}), **(hidden_values or {})}
+    free = [p.name for p in effect.parameters if p.name not in effect.fixed]
+    missing = [name for name in free if name not in truth]
+    if missing:
+        raise ConfigError(
+            f"no true value for parameter(s) {', '.join(missing)} of the hidden effect "
+            f"{hidden!r}; pass hidden_values={{...}}"
+        )
+    unknown = sorted((set(effect.requires) | set(effect.varied_channels))
+                     - set(GENERATED_CHANNELS))
+    if unknown:
+        raise ConfigError(
+            f"the hidden effect {hidden!r} needs channel(s) {', '.join(unknown)}, which the "
+            f"generator does not make (it makes {', '.join(GENERATED_CHANNELS)})"
+        )
+    return effect, truth
+
+
+def input_signals(time: np.ndarray, omega: float, start_depth_m: float, seed: int,
+                  varied: Sequence[str] = ()) -> dict[str, np.ndarray]:
+    """The generated channels on the simulation grid ``time`` (pipeline step 1).
+
+    Weight on bit and depth always vary, as a field record's do (:func:`wob_signal`,
+    :func:`depth_signal`); the top speed is the constant ``omega`` unless ``varied`` (the hidden
+    effect's :attr:`~drillid.model.effects.Effect.varied_channels`) names it
+    (:func:`top_speed_signal`). Each random channel draws from its own child of ``seed``.
+    """
+    wob = wob_signal(time, np.random.default_rng(realization_seed(seed, _STREAM_WOB)))
+    depth = depth_signal(time, wob, start_depth_m)
+    if "top_speed_rad_s" in varied:
+        top_rng = np.random.default_rng(realization_seed(seed, _STREAM_TOP))
+        top_speed = top_speed_signal(time, omega, top_rng)
+    else:
+        top_speed = np.full(time.size, omega)
+    return {"wob_N": wob, "depth_m": depth, "top_speed_rad_s": top_speed}
+
+
+def eta_signal(seed: int, eta_scale: float, dt: float, duration: float, n: int) -> np.ndarray:
+    """``n`` samples of eta at ``dt`` from ``PaperPSD(scale=eta_scale)`` (zero for scale 0)."""
+    if eta_scale == 0:
+        return np.zeros(n)
+    process = GaussianProcess(PaperPSD(scale=eta_scale), dt=dt, duration=duration)
+    return process.sample(realization_seed(seed, _STREAM_ETA))[:n]
+
+
+def record_laws(effect: Effect | None) -> tuple[BitRockLaw, BitRockLaw]:
+    """The record's true law and the law the string is simulated with.
+
+    The true law is the paper's law plus the hidden effect. The simulated law leaves out a
+    dynamic effect (it acts through the simulation's inputs) and an effect that acts on the
+    measurement (applied to the recorded channels afterwards).
+    """
+    if effect is None:
+        return BitRockLaw.named("paper"), BitRockLaw.named("paper")
+    simulated = effect.level == "law" and effect.acts_on == "simulation"
+    return (BitRockLaw.named("paper", effects=[effect.name]),
+            BitRockLaw.named("paper", effects=[effect.name] if simulated else []))
+
+
+def true_values(law: BitRockLaw, effect: Effect | None, truth: Mapping[str, float],
+                law_values: Mapping[str, float] | None,
+                window_signals: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """Every parameter of the true ``law`` (prefixed names), in the record's time.
+
+    The paper's parameters (with ``law_values``), then the hidden effect's: its ``truth``, and
+    its data-derived constants from ``window_signals`` (the clean channels over the record
+    window), as an analysis would compute them from the record.
+    """
+    values = BitRockLaw.named("paper").parameters.resolve(law_values)
+    if effect is not None and len(effect.parameters):
+        constants = effect.guess(window_signals)
+        prefix = effect.parameter_prefix()
+        for parameter in effect.parameters:
+            values[prefix + parameter.name] = truth.get(parameter.name, constants[parameter.name])
+    return law.parameters.resolve(values)
+
+
+def simulation_values(law: BitRockLaw, values: Mapping[str, float],
+                      warmup_s: float) -> dict[str, float]:
+    """The simulated ``law``'s values in simulation time, which runs ``warmup_s`` ahead of the
+    record's (the effects' :attr:`~drillid.model.effects.Effect.clock_parameters` shift)."""
+    shifted = {name: values[name] for name in law.parameters.names}
+    for effect in law.effects:
+        for name in effect.clock_parameters:
+            shifted[effect.parameter_prefix() + name] += warmup_s
+    return shifted
+
+
+def _simulator(simulator: Simulator | None, string: StringDescription, law: BitRockLaw,
+               dt: float) -> Simulator:
+    if simulator is None:
+        return Simulator(string, law, output_dt=dt)
+    if simulator.law.structure_key() != law.structure_key():
+        raise ConfigError(
+            f"the simulator's law ({simulator.law.label}) is not the law to simulate "
+            f"({law.label}); pass simulator=None or one built for that law"
+        )
+    return simulator
+
+
+def record_window(result: SimulationResult, warmup_s: float) -> tuple[SimulationResult,
+                                                                       np.ndarray]:
+    """The simulation without its first ``warmup_s`` (time restarted at 0), and the mask of
+    the kept samples of ``result``."""
+    keep = result.time >= warmup_s - 1e-9
+    data = result.data[keep].copy()
+    data[:, 0] -= warmup_s
+    window = SimulationResult(
+        data=data, omega=result.omega, scheme=result.scheme, dt_s=result.dt_s,
+        wall_s=result.wall_s, backend=result.backend, stats=result.stats,
+    )
+    return window, keep
+
+
+def measured_channels(result: SimulationResult, signals: Mapping[str, np.ndarray],
+                      effect: Effect | None, values: Mapping[str, float]) -> dict[str, np.ndarray]:
+    """The noise-free channels as the sensors record them, over the whole simulation.
+
+    The simulated bit speed and torque and the generated channels; a hidden effect that acts on
+    the measurement transforms them (:meth:`~drillid.model.effects.Effect.measure`), over the
+    whole run so that a delay reaches back into the warm-up.
+    """
+    n = result.time.size
+    channels = {"bit_speed_rad_s": result.bit_speed, "torque_on_bit_Nm": result.torque_on_bit,
+                **{name: signal[:n] for name, signal in signals.items()}}
+    if effect is not None and effect.acts_on == "measurement":
+        channels = effect.measure(result.time, channels, effect.local(values))
+    return channels
+
+
+def sensor_record(time: np.ndarray, clean: Mapping[str, np.ndarray], noise: Mapping[str, float],
+                  rng: np.random.Generator, window: int) -> pd.DataFrame:
+    """The record: each channel of :data:`RECORD_COLUMNS` with white noise, then the moving
+    average over ``window`` samples."""
+    frame = pd.DataFrame({"time_s": time})
+    for name in RECORD_COLUMNS[1:]:
+        # Draw every channel's noise even at level 0, so each channel's noise does not depend
+        # on the other channels' levels.
+        draw = rng.standard_normal(time.size)
+        frame[name] = moving_average(clean[name] + noise[name] * draw, window)
+    return frame
+
+
 def generate(
     hidden: str | None = None,
     eta_scale: float = 1.0,
@@ -271,7 +443,7 @@ def generate(
     duration
         Length of the record [s] (after the warm-up).
     omega
-        Top-drive speed [rad/s] (mean of the top speed when ``hidden == "top_drive"``).
+        Top-drive speed [rad/s] (mean of the top speed when the hidden effect varies it).
     seed
         Non-negative int; the record is a deterministic function of all arguments.
     sample_rate_hz
@@ -313,128 +485,90 @@ def generate(
     noise = _noise_levels(sensor_noise)
     dt = 1.0 / sample_rate_hz
     string = string if string is not None else StringDescription.from_toml(FIELD_STRING)
+    effect, truth = _hidden_effect(hidden, hidden_values)
 
-    effect = None
-    truth_local: dict[str, float] = {}
-    if hidden is not None:
-        effect = get_effect(hidden)  # clear error for an unknown name
-        if hidden in ("hysteresis",):
-            raise ConfigError(
-                "hysteresis is part of the paper's law already; hide another effect "
-                f"({', '.join(hidden_effects())})"
-            )
-        truth_local = dict(HIDDEN_TRUTH.get(hidden, {}))
-        truth_local.update(hidden_values or {})
-        free = [p.name for p in effect.parameters if p.name not in getattr(effect, "fixed", ())]
-        missing = [name for name in free if name not in truth_local]
-        if missing:
-            raise ConfigError(
-                f"no true value for parameter(s) {', '.join(missing)} of the hidden effect "
-                f"{hidden!r}; pass hidden_values={{...}}"
-            )
-
-    # ---- inputs on the simulation grid (t = 0 is the start of the warm-up)
+    # Inputs on the simulation grid (t = 0 is the start of the warm-up).
     total = warmup_s + duration
     n_total = int(math.ceil(total / dt - 1e-9)) + 1
     sim_time = np.arange(n_total) * dt
-    start = int(round(warmup_s / dt))
-    streams = {k: np.random.default_rng(realization_seed(seed, k)) for k in range(4)}
-    if eta_scale > 0:
-        process = GaussianProcess(PaperPSD(scale=eta_scale), dt=dt, duration=total)
-        eta = process.sample(realization_seed(seed, _STREAM_ETA))[:n_total]
-    else:
-        eta = np.zeros(n_total)
-    wob = wob_signal(sim_time, streams[_STREAM_WOB])
-    depth = depth_signal(sim_time, wob, float(string.length_m))
-    if hidden == "top_drive":
-        top_speed = top_speed_signal(sim_time, omega, streams[_STREAM_TOP])
-    else:
-        top_speed = np.full(n_total, omega)
-    signals = {"wob_N": wob, "depth_m": depth, "top_speed_rad_s": top_speed}
+    # The record window on this grid, as the simulator's output and record_window give it: a
+    # warm-up that is not a whole number of samples starts the record at the next sample, and
+    # the grid may run one sample past the last output.
+    start = int(math.ceil(warmup_s / dt - 1e-9))
+    end = int(math.floor(total / dt + 1e-9)) + 1
+    eta = eta_signal(seed, eta_scale, dt, total, n_total)
+    varied = effect.varied_channels if effect is not None else ()
+    signals = input_signals(sim_time, omega, float(string.length_m), seed, varied)
 
-    # ---- true values. The record's model is the paper law plus the hidden effect; the
-    # simulated law leaves out sensor_lag (a measurement artefact, applied to the torque
-    # channel below) and dynamic effects (applied through the simulator's inputs).
-    model_law = BitRockLaw.named("paper", effects=[hidden] if hidden is not None else [])
-    simulated = [] if effect is None or effect.level == "dynamic" or hidden == "sensor_lag" \
-        else [hidden]
-    simulated_law = BitRockLaw.named("paper", effects=simulated)
-    record_values = BitRockLaw.named("paper").parameters.resolve(law_values)
-    if effect is not None and len(effect.parameters):
-        # Data-derived constants from the clean channels over the record window, as an
-        # analysis would compute them from the record.
-        window_signals = {"time_s": sim_time[start:] - warmup_s,
-                          **{name: signal[start:] for name, signal in signals.items()}}
-        constants = effect.guess(window_signals)
-        prefix = effect.parameter_prefix()
-        for parameter in effect.parameters:
-            record_values[prefix + parameter.name] = truth_local.get(
-                parameter.name, constants[parameter.name])
-    record_values = model_law.parameters.resolve(record_values)
-    sim_values = {name: record_values[name] for name in simulated_law.parameters.names}
-    if hidden == "rock_drift":
-        # The simulated law sees simulation time, which runs warmup_s ahead of record time.
-        sim_values["rock_drift_t_ref"] += warmup_s
+    model_law, simulated_law = record_laws(effect)
+    window_signals = {"time_s": sim_time[start:end] - warmup_s,
+                      **{name: signal[start:end] for name, signal in signals.items()}}
+    values = true_values(model_law, effect, truth, law_values, window_signals)
+    drive = ({} if effect is None else
+             effect.simulation_inputs({name: signals[name] for name in effect.requires}))
 
-    # ---- simulate
-    if simulator is None:
-        simulator = Simulator(string, simulated_law, output_dt=dt)
-    elif simulator.law.structure_key() != simulated_law.structure_key():
-        raise ConfigError(
-            f"the simulator's law ({simulator.law.label}) is not the law to simulate "
-            f"({simulated_law.label}); pass simulator=None or one built for that law"
-        )
+    simulator = _simulator(simulator, string, simulated_law, dt)
     logger.info("simulating %.0f s of the field string at %.3g rad/s (%s)", total, omega,
                 simulated_law.label)
     result = simulator.run(
-        omega, total, sim_values, eta=eta, input_dt=dt,
-        channels={name: signals[name] for name in simulated_law.channels},
-        top_speed=top_speed if hidden == "top_drive" else None,
+        omega, total, simulation_values(simulated_law, values, warmup_s), eta=eta, input_dt=dt,
+        channels={name: signals[name] for name in simulated_law.channels}, **drive,
     )
-    keep = result.time >= warmup_s - 1e-9
-    truth_data = result.data[keep].copy()
-    truth_data[:, 0] -= warmup_s
-    truth = SimulationResult(
-        data=truth_data, omega=result.omega, scheme=result.scheme, dt_s=result.dt_s,
-        wall_s=result.wall_s, backend=result.backend, stats=result.stats,
-    )
-    time = truth.time
-    n = time.size
-    channels = {name: signal[start:start + n] for name, signal in signals.items()}
-    record_eta = eta[start:start + n]
+    truth_result, keep = record_window(result, warmup_s)
 
-    # ---- measurement
-    torque = truth.torque_on_bit
-    if hidden == "sensor_lag":
-        # The torque recorded at t is the torque at t - tau (interpolated on the full run).
-        tau = record_values["lag_tau"]
-        torque = np.interp(time + warmup_s - tau, result.time, result.torque_on_bit)
-    clean = {"bit_speed_rad_s": truth.bit_speed, "torque_on_bit_Nm": torque, **channels}
-    rng = streams[_STREAM_NOISE]
+    def windowed(signal: np.ndarray) -> np.ndarray:
+        # The record window of a signal on the simulation grid.
+        return signal[:keep.size][keep]
+
+    clean = {name: windowed(channel) for name, channel in
+             measured_channels(result, signals, effect, values).items()}
     window = smoothing_window(smoothing_s, sample_rate_hz)
-    frame = pd.DataFrame({"time_s": time})
-    for name in RECORD_COLUMNS[1:]:
-        # Draw every channel's noise even at level 0, so each channel's noise does not depend
-        # on the other channels' levels.
-        draw = rng.standard_normal(n)
-        frame[name] = moving_average(clean[name] + noise[name] * draw, window)
+    frame = sensor_record(truth_result.time, clean, noise,
+                          np.random.default_rng(realization_seed(seed, _STREAM_NOISE)), window)
+    how_made = _how_made(
+        effect, seed=seed, eta_scale=eta_scale, duration=duration, omega=omega,
+        sample_rate_hz=sample_rate_hz, smoothing_s=smoothing_s, window=window, noise=noise,
+        warmup_s=warmup_s, string=string, simulator=simulator, law=model_law, values=values,
+        varied_top_speed="top_speed_rad_s" in varied, driven="top_speed" in drive,
+        python_only=bool(law_values or hidden_values),
+    )
+    return SyntheticRecord(
+        frame=frame, truth=truth_result, law=model_law, values=values,
+        channels={name: windowed(signal) for name, signal in signals.items()},
+        eta=windowed(eta), how_made=how_made,
+    )
 
+
+def _how_made(effect: Effect | None, *, seed: int, eta_scale: float, duration: float,
+              omega: float, sample_rate_hz: float, smoothing_s: float, window: int,
+              noise: Mapping[str, float], warmup_s: float, string: StringDescription,
+              simulator: Simulator, law: BitRockLaw, values: Mapping[str, float],
+              varied_top_speed: bool, driven: bool, python_only: bool) -> dict[str, Any]:
+    """The plain-value description of a generated record (its data card's ``how_made``)."""
+    hidden = effect.name if effect is not None else "none"
     command = (
-        f"drillid synth --hidden {hidden or 'none'} --out FILE --seed {seed} "
+        f"drillid synth --hidden {hidden} --out FILE --seed {seed} "
         f"--eta-scale {eta_scale:g} --duration {duration:g} --omega {omega:g} "
         f"--sample-rate {sample_rate_hz:g} --smoothing {smoothing_s:g} "
         f"--speed-noise {noise['bit_speed_rad_s']:g} --torque-noise {noise['torque_on_bit_Nm']:g}"
     )
     other_noise = {k: v for k, v in noise.items()
                    if k not in ("bit_speed_rad_s", "torque_on_bit_Nm") and v != DEFAULT_NOISE[k]}
-    if law_values or hidden_values or warmup_s != DEFAULT_WARMUP_S or other_noise:
+    if python_only or warmup_s != DEFAULT_WARMUP_S or other_noise:
         command += "  (plus Python-only options: see the other entries)"
-    how_made = {
+    if varied_top_speed:
+        top_speed = ("top_speed_rad_s: omega x (1 + 5 % wander + 2 % ripple at 0.25 Hz)"
+                     + (", driving the string" if driven else ""))
+    else:
+        top_speed = "top_speed_rad_s: constant omega"
+    artefact = (f"{effect.measurement_summary}; "
+                if effect is not None and effect.acts_on == "measurement" else "")
+    return {
         "generator": "drillid.synth.generate",
         "command": command,
         "drillid_version": __version__,
         "seed": seed,
-        "hidden_effect": hidden if hidden is not None else "none",
+        "hidden_effect": hidden,
         "eta_scale": eta_scale,
         "eta_psd": "PaperPSD(f0=0.27, A0=-7.6, a=-3.13, b=-11.67), the paper's Eq. (15), "
                    f"standard deviation times {eta_scale:g}",
@@ -444,29 +578,23 @@ def generate(
         "sample_rate_hz": sample_rate_hz,
         "smoothing": (f"centred moving average over {window} samples "
                       f"({window / sample_rate_hz:g} s)" if window > 1 else "none"),
-        "sensor_noise_std": noise,
+        "sensor_noise_std": dict(noise),
         "string": string.name,
         "scheme": f"{simulator.scheme_name}, dt = {simulator.dt:g} s",
-        "true_law": model_law.label,
-        "true_values": record_values,
+        "true_law": law.label,
+        "true_values": dict(values),
         "channels": (
             f"wob_N: {WOB_MEAN_N:g} N with {WOB_RELATIVE_STD:.0%} slow variation (periods "
             f"{WOB_PERIODS_S[0]:g}-{WOB_PERIODS_S[1]:g} s); depth_m: from "
             f"{float(string.length_m):g} m at {ROP_M_PER_H:g} m/h x WOB / mean WOB; "
-            + ("top_speed_rad_s: omega x (1 + 5 % wander + 2 % ripple at 0.25 Hz), driving "
-               "the string" if hidden == "top_drive" else "top_speed_rad_s: constant omega")
+            + top_speed
         ),
-        "measurement": ("torque channel delayed by lag_tau; " if hidden == "sensor_lag" else "")
-        + "white Gaussian noise per channel, then the moving average",
+        "measurement": artefact + "white Gaussian noise per channel, then the moving average",
         "note": (
             "with the paper's printed law the bit does not fully stick at 12.6 rad/s (minimum "
             "speed about 0.9 rad/s); full stick phases come from the stiction effect"
         ),
     }
-    return SyntheticRecord(
-        frame=frame, truth=truth, law=model_law, values=record_values, channels=channels,
-        eta=record_eta, how_made=how_made,
-    )
 
 
 def make_measurements(hidden: str | None = None, **options: Any) -> pd.DataFrame:
@@ -477,6 +605,103 @@ def make_measurements(hidden: str | None = None, **options: Any) -> pd.DataFrame
     record = generate(hidden, **options)
     frame = record.frame.copy()
     frame.attrs["how_made"] = record.how_made
+    return frame
+
+
+# ---------------------------------------------------------------------------------- law twins
+def law_record(
+    law: BitRockLaw,
+    values: Mapping[str, float],
+    *,
+    duration: float = 600.0,
+    sample_rate_hz: float = 50.0,
+    seed: int = 0,
+    eta_psd: Any | None = None,
+    noise_fraction: float = 0.005,
+    torque_noise_Nm: float | None = None,
+    speed_noise_rad_s: float = 0.02,
+    smoothing_samples: int = 5,
+    peak_speed_range: tuple[float, float] = (8.0, 30.0),
+    slip_range_s: tuple[float, float] = (3.0, 7.0),
+    stick_range_s: tuple[float, float] = (1.0, 3.0),
+    stick_torque_factor: float = 1.0,
+    stick: bool = True,
+    speed_floor_rad_s: float = 2.0,
+) -> pd.DataFrame:
+    """A stick-slip-like record made from known law parameters (the law fit's twins).
+
+    The bit speed is prescribed cycle by cycle: a stick phase (speed exactly zero) and a slip
+    pulse ``W sin(pi u)`` with ``u = s^0.6`` (``s`` the normalised slip time; the exponent makes
+    the bit accelerate faster than it decelerates, as measured), peak ``W`` and durations drawn
+    per cycle from the given ranges. With ``stick=False`` the speed never stops: it oscillates
+    between ``speed_floor_rad_s`` and the peak (torsional oscillation without stick).
+
+    The torque in slip is the law times ``1 + eta`` (eta from ``GaussianProcess(eta_psd)``,
+    default :class:`~drillid.model.psd.PaperPSD`), plus white sensor noise of
+    ``noise_fraction`` times the RMS torque (or ``torque_noise_Nm`` when given); in stick it is
+    a ramp set by the string (from the
+    last slip torque to ``stick_torque_factor`` times the break-away torque), which the law does
+    not describe. Speed gets white noise of ``speed_noise_rad_s``. Both are then smoothed by a
+    centred moving average of ``smoothing_samples`` samples (the window smoothing of field
+    data; ``np.convolve``, zero-padded, so the first and last two samples are pulled towards
+    zero). The columns are canonical; the acceleration is not given (the fit estimates it). The
+    true bit speed and acceleration, eta, the stick mask and the law's torque are in
+    ``frame.attrs``.
+    """
+    rng = np.random.default_rng(seed)
+    dt = 1.0 / sample_rate_hz
+    n = int(round(duration * sample_rate_hz)) + 1
+    time = np.arange(n) * dt
+    speed = np.zeros(n)
+    acceleration = np.zeros(n)
+    in_stick = np.zeros(n, dtype=bool)
+    cursor = 0.0
+    while cursor < duration:
+        stick_s = float(rng.uniform(*stick_range_s)) if stick else 0.0
+        slip_s = float(rng.uniform(*slip_range_s))
+        peak = float(rng.uniform(*peak_speed_range))
+        floor = 0.0 if stick else speed_floor_rad_s
+        stick_part = (time >= cursor) & (time < cursor + stick_s)
+        in_stick |= stick_part
+        start = cursor + stick_s
+        part = (time >= start) & (time < start + slip_s)
+        s = (time[part] - start) / slip_s
+        u = s**0.6
+        speed[part] = floor + (peak - floor) * np.sin(np.pi * u)
+        with np.errstate(divide="ignore"):
+            du_ds = np.where(s > 0, 0.6 * s ** (-0.4), 0.0)
+        acceleration[part] = (peak - floor) * np.pi * np.cos(np.pi * u) * du_ds / slip_s
+        cursor = start + slip_s
+    psd = eta_psd if eta_psd is not None else PaperPSD()
+    eta = GaussianProcess(psd, dt=dt, duration=duration).sample(
+        np.random.SeedSequence([seed, 1]))[:n]
+    law_torque = law.evaluate(speed, acceleration, values, time, None)
+    torque = law_torque * (1.0 + eta)
+    if stick:
+        break_away = float(-values.get("b0", law.parameters["b0"].default))
+        starts = np.flatnonzero(np.diff(in_stick.astype(int)) == 1) + 1
+        if in_stick[0]:
+            starts = np.concatenate([[0], starts])
+        for first in starts:
+            last = first
+            while last < n and in_stick[last]:
+                last += 1
+            begin = torque[first - 1] if first > 0 else break_away
+            torque[first:last] = np.linspace(begin, stick_torque_factor * break_away * 1.3,
+                                             last - first)
+    # Noise relative to the slip torque, so that the stick torque does not change it.
+    scale = float(np.sqrt(np.mean(law_torque[~in_stick] ** 2)))
+    sigma = noise_fraction * scale if torque_noise_Nm is None else float(torque_noise_Nm)
+    torque = torque + rng.normal(0.0, sigma, n)
+    speed_measured = speed + rng.normal(0.0, speed_noise_rad_s, n)
+    if smoothing_samples > 1:
+        kernel = np.ones(smoothing_samples) / smoothing_samples
+        torque = np.convolve(torque, kernel, mode="same")
+        speed_measured = np.convolve(speed_measured, kernel, mode="same")
+    frame = pd.DataFrame({"time_s": time, "bit_speed_rad_s": speed_measured,
+                          "torque_on_bit_Nm": torque})
+    frame.attrs.update(true_speed=speed, true_acceleration=acceleration, eta=eta,
+                       stick=in_stick, law_torque=law_torque)
     return frame
 
 

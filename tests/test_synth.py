@@ -13,8 +13,11 @@ from click.testing import CliRunner
 from drillid.cli.main import cli
 from drillid.data.load import load_measurements
 from drillid.errors import ConfigError
+from drillid.model.effects import Effect, register_effect
+from drillid.model.effects.base import parameter
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PaperPSD
+from drillid.parameters import ParameterSet
 from drillid.synth import HIDDEN_TRUTH, generate, make_measurements, write_record
 
 PAPER_LAW = BitRockLaw.named("paper")
@@ -138,6 +141,21 @@ def test_top_drive_varies_the_top_speed() -> None:
     assert np.max(np.abs(driven.frame["bit_speed_rad_s"] - plain.frame["bit_speed_rad_s"])) > 1
 
 
+def test_a_warmup_between_two_samples_keeps_the_channels_in_step() -> None:
+    # 10.01 s at 30 Hz is not a whole number of samples: the record starts at the first sample
+    # after the warm-up, and the channels and the data-derived constants come from that window.
+    record = clean("rock_drift", duration=20.0, warmup_s=10.01, sample_rate_hz=30.0)
+    time = record.frame["time_s"].to_numpy()
+    assert time[0] == pytest.approx(1.0 / 30.0 - 0.01)
+    assert record.values["rock_drift_t_ref"] == pytest.approx(0.5 * (time[0] + time[-1]))
+    assert record.values["rock_drift_t_scale"] == pytest.approx(0.5 * (time[-1] - time[0]))
+    np.testing.assert_array_equal(record.frame["wob_N"], record.channels["wob_N"])
+    # The record's depth follows the WOB in record time (rate proportional to WOB).
+    rate = np.diff(record.channels["depth_m"]) / np.diff(time)
+    wob = 0.5 * (record.channels["wob_N"][1:] + record.channels["wob_N"][:-1])
+    np.testing.assert_allclose(rate, 15.0 / 3600.0 * wob / 1.0e5, rtol=1e-6)
+
+
 def test_eta_scale_five_gives_five_times_the_torque_fluctuation() -> None:
     stds = {}
     for scale in (1.0, 5.0):
@@ -197,6 +215,49 @@ def test_card_loads_through_the_loader(tmp_path, stiction_record, suffix: str) -
     assert content["data"]["how_made"]["true_values"]["stiction_gain"] == 6000.0
     assert "stiction" not in str(content["columns"]) + content["data"]["description"]
     assert "stiction" not in data_path.name
+
+
+def test_a_new_effect_tells_the_generator_what_it_needs(effect_registry) -> None:
+    # An effect the generator has never heard of, which acts on the measurement (a torque
+    # gauge reading `gain` times the torque) and asks for a varying top speed: the generator
+    # follows its hooks, so the string is simulated without it (the effect is not physics, and
+    # a law-level effect does not drive the string), the top speed varies and the torque channel
+    # is scaled.
+    @register_effect
+    class GaugeGain(Effect):
+        name = "gauge_gain"
+        summary = "the torque gauge reads gain times the torque"
+        parameters = ParameterSet.of([parameter("gain", "1", 1.0, 0.5, 2.0, "test", "gain")])
+        varied_channels = ("top_speed_rad_s",)
+        acts_on = "measurement"
+        measurement_summary = "torque channel times gain"
+
+        def measure(self, time, channels, p):
+            return {**channels, "torque_on_bit_Nm": p["gain"] * channels["torque_on_bit_Nm"]}
+
+    record = clean("gauge_gain", duration=60.0, hidden_values={"gain": 2.0})
+    plain = clean(None, duration=60.0)
+    np.testing.assert_array_equal(record.frame["bit_speed_rad_s"],
+                                  plain.frame["bit_speed_rad_s"])
+    np.testing.assert_allclose(record.frame["torque_on_bit_Nm"],
+                               2.0 * plain.frame["torque_on_bit_Nm"], rtol=1e-12)
+    assert np.std(record.frame["top_speed_rad_s"]) > 0.1
+    assert record.law.effect_names[-1] == "gauge_gain"
+    assert record.values["gauge_gain_gain"] == 2.0
+    assert record.how_made["measurement"].startswith("torque channel times gain; ")
+    assert record.how_made["channels"].endswith("0.25 Hz)")  # varied, not driving the string
+
+
+def test_an_effect_needing_a_channel_the_generator_does_not_make_is_refused(
+        effect_registry) -> None:
+    @register_effect
+    class HookLoad(Effect):
+        name = "hook_load_effect"
+        summary = "torque follows the hook load"
+        requires = ("hook_load_N",)
+
+    with pytest.raises(ConfigError, match="hook_load_N, which the generator does not make"):
+        generate("hook_load_effect", duration=10.0)
 
 
 def test_bad_input_gives_clear_errors(tmp_path) -> None:

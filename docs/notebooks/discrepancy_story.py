@@ -9,13 +9,19 @@
 # %% [markdown]
 # # Model discrepancy, the whole story
 #
-# A (synthetic, field-like) downhole record ships in `field_data/`. We compare it with the
-# paper's law, see where the law fails, let the diagnosis name the missing physical effect,
-# add it, and watch the cross-validated error fall. The analysis is *not* told which effect
-# the record was made with (its data card says it, for people).
+# A (synthetic, field-like) downhole record ships with drillid (`drillid.resources`; the
+# repository's readable copy is `field_data/`). We compare it with the paper's law, see where
+# the law fails, let the diagnosis name the missing physical effect, add it, and watch the
+# cross-validated error fall. The analysis is *not* told which effect the record was made with
+# (its data card says it, for people).
+#
+# The notebook runs from any folder: the shipped files are package resources. Figures go to
+# `notebook_output/` in the working folder. Set `DRILLID_NOTEBOOK_TESTING=1` to run a small
+# version (the test suite does) that writes them to a new temporary folder instead.
 
 # %%
 import os
+import tempfile
 from pathlib import Path
 
 import matplotlib
@@ -29,18 +35,20 @@ from drillid.diagnose.compare import compare_law
 from drillid.diagnose.residuals import residual_maps, summarize
 from drillid.model.params_io import ModelParameters
 from drillid.plots.diagnose import before_after, error_by_version, residual_map_figure
+from drillid.resources import FIELD_RECORD, resource_path
 
 TESTING = os.environ.get("DRILLID_NOTEBOOK_TESTING") == "1"
-ROOT = Path(os.environ.get("DRILLID_REPOSITORY", Path.cwd()))
-OUT = Path(os.environ.get("DRILLID_NOTEBOOK_OUT", "notebook_output"))
+OUT = Path("notebook_output")
+if TESTING:  # a testing run leaves nothing beside the notebook
+    OUT = Path(tempfile.mkdtemp(prefix="drillid-notebook-"))
 OUT.mkdir(parents=True, exist_ok=True)
+print("figures go to", OUT.resolve())
 # Testing shrinks the work: 120 s of data and 3 folds instead of 600 s and 5.
 WINDOW = (0.0, 120.0) if TESTING else None
 FOLDS = 3 if TESTING else 5
 
 # %%
-record = load_measurements(ROOT / "field_data" / "synthetic_field_record.toml", min_cycles=0,
-                           time_window=WINDOW)
+record = load_measurements(resource_path(FIELD_RECORD), min_cycles=0, time_window=WINDOW)
 paper = ModelParameters.paper()
 print(f"{len(record.frame)} samples at {record.sample_rate_hz:g} Hz")
 

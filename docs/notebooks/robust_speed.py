@@ -18,10 +18,14 @@
 # that risk below 5 %? The paper answers from a full Monte Carlo grid; drillid searches
 # directly with common random numbers, sequential sampling and bisection.
 #
-# Set `DRILLID_NOTEBOOK_TESTING=1` to run a small version (the test suite does).
+# The notebook runs from any folder: the paper's string and parameters are package resources
+# (`drillid.resources`; the repository's readable copies are in `calibration/`). The figure
+# goes to `notebook_output/` in the working folder. Set `DRILLID_NOTEBOOK_TESTING=1` to run a
+# small version (the test suite does) that writes it to a new temporary folder instead.
 
 # %%
 import os
+import tempfile
 from pathlib import Path
 
 from drillid.design.robust_speed import RobustSpeed, deterministic_threshold
@@ -29,10 +33,14 @@ from drillid.design.sampler import CommonRandomSampler
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.plots.design import risk_curve
+from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 
 TESTING = os.environ.get("DRILLID_NOTEBOOK_TESTING") == "1"
-ROOT = Path(os.environ.get("DRILLID_ROOT", Path.cwd()))
-OUT = Path(os.environ.get("DRILLID_NOTEBOOK_OUT", "notebook_output"))
+OUT = Path("notebook_output")
+if TESTING:  # a testing run leaves nothing beside the notebook
+    OUT = Path(tempfile.mkdtemp(prefix="drillid-notebook-"))
+OUT.mkdir(parents=True, exist_ok=True)
+print("figures go to", OUT.resolve())
 DURATION = 300.0 if TESTING else 2000.0
 MAX_SAMPLES = 60 if TESTING else 500
 
@@ -40,8 +48,8 @@ MAX_SAMPLES = 60 if TESTING else 500
 # The paper's string and its printed stochastic bit-rock law.
 
 # %%
-parameters = ModelParameters.read(ROOT / "calibration" / "paper.toml")
-string = StringDescription.from_toml(ROOT / "calibration" / "field_string.toml")
+parameters = ModelParameters.read(resource_path(PAPER_PARAMETERS))
+string = StringDescription.from_toml(resource_path(FIELD_STRING))
 sampler = CommonRandomSampler(parameters, string, duration=DURATION)
 print(parameters.law.label, parameters.psd)
 

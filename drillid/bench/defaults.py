@@ -6,7 +6,7 @@ torque noise of 60 N m and white speed noise of 0.01, 0.03 or 0.1 rad/s, without
 * *no full stick*: the paper's field string simulated at 12.6 rad/s with the printed law
   (:func:`drillid.synth.generate`; the bit slows to about 0.5 rad/s but never sticks);
 * *full stick*: prescribed stick-slip cycles with a stick phase of 1-3 s in each
-  (:func:`drillid.identify.lawfit.synthetic_record`).
+  (:func:`drillid.synth.law_record`).
 
 For each twin the default :class:`~drillid.identify.lawfit.LawFit` and the plain baseline of
 :func:`drillid.bench.reference.savgol_baseline` (Savitzky-Golay speed and acceleration over 51
@@ -32,8 +32,8 @@ TARGET = 0.01
 def twin(stick: bool, speed_noise: float, seed: int = 1,
          duration: float = 600.0) -> tuple[pd.DataFrame, np.ndarray]:
     """One twin of the module docstring and the mask of its slip samples (for the baseline)."""
-    from drillid.identify.lawfit import synthetic_record
     from drillid.model.law import BitRockLaw
+    from drillid.synth import law_record
 
     law = BitRockLaw.named("paper")
     if not stick:
@@ -45,9 +45,9 @@ def twin(stick: bool, speed_noise: float, seed: int = 1,
         frame = record.frame[["time_s", "bit_speed_rad_s", "torque_on_bit_Nm"]].copy()
         in_stick = np.zeros(len(frame), dtype=bool)
     else:
-        frame = synthetic_record(law, law.parameters.defaults(), duration=duration, seed=seed,
-                                 torque_noise_Nm=TORQUE_NOISE_NM, speed_noise_rad_s=speed_noise,
-                                 smoothing_samples=1, stick=True)
+        frame = law_record(law, law.parameters.defaults(), duration=duration, seed=seed,
+                           torque_noise_Nm=TORQUE_NOISE_NM, speed_noise_rad_s=speed_noise,
+                           smoothing_samples=1, stick=True)
         in_stick = np.asarray(frame.attrs["stick"], dtype=bool)
     used = ~in_stick & (frame["bit_speed_rad_s"].to_numpy() > 0.3)
     return frame, used

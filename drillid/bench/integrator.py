@@ -12,9 +12,9 @@ import os
 import tempfile
 import time
 
-from drillid.cli.common import DEFAULT_PARAMS, DEFAULT_STRING
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
+from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 from drillid.simulate import compiler
 from drillid.simulate.runner import Simulator
 from drillid.simulate.schemes import DEFAULT_SCHEME
@@ -37,8 +37,8 @@ def _best_of(simulator: Simulator, duration: float, values, repeats: int):
 def run(quick: bool = False) -> dict:
     duration = 200.0 if quick else 2000.0
     repeats = 2 if quick else 5
-    string = StringDescription.from_toml(DEFAULT_STRING)
-    parameters = ModelParameters.read(DEFAULT_PARAMS)
+    string = StringDescription.from_toml(resource_path(FIELD_STRING))
+    parameters = ModelParameters.read(resource_path(PAPER_PARAMETERS))
     law, values = parameters.law, parameters.values
 
     # Cold compile: an empty cache folder and nothing loaded in this process.

@@ -1,6 +1,6 @@
 """Benchmark LAWFIT: the law fit on 30 000 synthetic 50 Hz samples (target <= 10 s).
 
-The record is a twin (:func:`drillid.identify.lawfit.synthetic_record`) made from the paper's
+The record is a twin (:func:`drillid.synth.law_record`) made from the paper's
 law with eta, sensor noise and window smoothing; the fit uses the default settings (4 starts
 screened on a decimated subset, polished on all samples, HAC standard errors). Reported: the
 wall time of ``fit``, the time inside Ipopt calls and the share of it spent evaluating the NLP
@@ -21,15 +21,16 @@ N_SAMPLES = 30_000
 def run(quick: bool = False) -> dict[str, Any]:
     """Run the case; ``quick`` uses 6000 samples (same code path)."""
     from drillid.bench.reference import law_curve_error
-    from drillid.identify.lawfit import LawFit, synthetic_record
+    from drillid.identify.lawfit import LawFit
     from drillid.model.law import BitRockLaw
+    from drillid.synth import law_record
 
     law = BitRockLaw.named("paper")
     truth = law.parameters.defaults()
     n_samples = 6_000 if quick else N_SAMPLES
     # With stick phases and their margins about a third of the record is excluded; make the
     # fitted part 30 000 samples.
-    frame = synthetic_record(law, truth, duration=(1.5 * n_samples) / 50.0, seed=11)
+    frame = law_record(law, truth, duration=(1.5 * n_samples) / 50.0, seed=11)
     started = time.perf_counter()
     fit = LawFit(law).fit(frame)
     wall = time.perf_counter() - started

@@ -10,19 +10,25 @@ import click
 
 from drillid import __version__
 from drillid.bench import CASES
-from drillid.cli.common import reports_errors, write_json
+from drillid.cli.common import (
+    json_option,
+    out_file_option,
+    quick_option,
+    reports_errors,
+    write_json,
+)
+from drillid.serialize import write_text_atomic
 
 
 @click.command()
 @click.option("--cases", default=",".join(CASES), show_default=True,
               help="Comma-separated case names.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Write all results to this JSON file.")
-@click.option("--markdown", "markdown_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Write the tables as a Markdown page (e.g. docs/benchmarks.md).")
-@click.option("--quick", is_flag=True, help="Shorter runs (numbers are indicative only).")
+@json_option("Write all results to this JSON file.")
+@out_file_option("Write the tables as a Markdown page (e.g. docs/benchmarks.md).",
+                 aliases=("--markdown",))
+@quick_option("Shorter runs (numbers are indicative only).")
 @reports_errors
-def bench(cases: str, json_path: Path | None, markdown_path: Path | None, quick: bool) -> None:
+def bench(cases: str, json_path: Path | None, out: Path | None, quick: bool) -> None:
     """Run the benchmark cases and print a table of measured numbers against targets."""
     names = [c.strip() for c in cases.split(",") if c.strip()]
     unknown = [n for n in names if n not in CASES]
@@ -40,13 +46,13 @@ def bench(cases: str, json_path: Path | None, markdown_path: Path | None, quick:
     if json_path is not None:
         write_json(json_path, results)
         click.echo(f"wrote {json_path}")
-    if markdown_path is not None:
-        markdown_path.parent.mkdir(parents=True, exist_ok=True)
-        markdown_path.write_text(format_markdown(results, names))
-        click.echo(f"wrote {markdown_path}")
+    if out is not None:
+        write_text_atomic(out, format_markdown(results, names))
+        click.echo(f"wrote {out}")
 
 
 def format_table(name: str, rows: list[dict]) -> str:
+    """One case's rows as a fixed-width text table."""
     width = max(len(r["metric"]) for r in rows)
     lines = [f"{name}", f"  {'metric':<{width}}  {'value':>12}  {'unit':<5}  target       ok"]
     for row in rows:
@@ -58,11 +64,12 @@ def format_table(name: str, rows: list[dict]) -> str:
 
 
 def format_markdown(results: dict, names: list[str]) -> str:
+    """The benchmark page (docs/benchmarks.md) of the cases ``names``."""
     command = "drillid bench" + (" --quick" if results["quick"] else "")
     lines = [
         "# Benchmarks",
         "",
-        f"Written by `{command} --markdown docs/benchmarks.md` (drillid {results['drillid']}, "
+        f"Written by `{command} --out docs/benchmarks.md` (drillid {results['drillid']}, "
         f"{results['machine']}, Python {results['python']}); do not edit by hand. Every ratio "
         "compares numbers measured in the same run.",
         "",

@@ -3,17 +3,18 @@
 Two parts:
 
 1. the deterministic response of the paper's field string with the paper's law (figures and a
-   summary in ``OUT/response``);
+   summary in ``REPORT/response``);
 2. the model-discrepancy story on the shipped record ``field_data/synthetic_field_record.toml``:
    compare the record with the paper's law, say where the law fails, diagnose which effect is
    missing, add it and show the cross-validated error fall (figures and a JSON summary in
-   ``OUT/story``). Every number comes from :mod:`drillid.diagnose`; this module only orders the
+   ``REPORT/story``). Every number comes from :mod:`drillid.diagnose`; this module only orders the
    calls and prints.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -22,9 +23,13 @@ import click
 from drillid.cli.common import (
     DEFAULT_PARAMS,
     DEFAULT_STRING,
+    quick_option,
+    report_option,
     reports_errors,
+    speed_option,
     write_json,
 )
+from drillid.cli.compare import echo_law_errors, where_it_fails
 from drillid.cli.simulate import format_summary, run_model, run_summary
 from drillid.resources import FIELD_RECORD, resource_path
 
@@ -43,6 +48,29 @@ def _version_row(label: str, metrics: dict[str, Any]) -> dict[str, Any]:
     return {"model": label, "cv_rmse_Nm": metrics["cv_rmse_Nm"],
             "fold_min_Nm": min(folds), "fold_max_Nm": max(folds),
             "fit_rmse_Nm": metrics["refit_rmse_Nm"]}
+
+
+def _compare_and_map(record: Any, law: Any, values: dict[str, float], psd: Any, n_folds: int,
+                     figure: Path, echo_errors: Callable[[dict[str, Any]], None]
+                     ) -> tuple[Any, list[str], Path]:
+    """Compare a model with the record, print its errors and where it fails, draw its map.
+
+    ``echo_errors`` prints the comparison's metrics (before the "where it fails" lines).
+
+    Returns
+    -------
+    tuple
+        (the :class:`~drillid.diagnose.compare.LawComparison`, the "where it fails" sentences,
+        the residual-map figure).
+    """
+    from drillid.diagnose.compare import compare_law
+    from drillid.plots.diagnose import residual_map_figure
+
+    comparison = compare_law(record, law, values, n_folds=n_folds)
+    echo_errors(comparison.metrics)
+    maps, sentences = where_it_fails(comparison, psd, law.label)
+    path = residual_map_figure(maps, figure, title=f"{law.label}: residual (measured - model)")
+    return comparison, sentences, path
 
 
 def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
@@ -70,9 +98,8 @@ def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
     from drillid.data import load_measurements
     from drillid.diagnose.candidates import Diagnosis
     from drillid.diagnose.compare import compare_law
-    from drillid.diagnose.residuals import residual_maps, summarize
     from drillid.model.params_io import ModelParameters
-    from drillid.plots.diagnose import before_after, error_by_version, residual_map_figure
+    from drillid.plots.diagnose import before_after, error_by_version
 
     started = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -85,25 +112,19 @@ def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
                f"{span[0]:g}-{span[1]:g} s; {n_folds} cross-validation blocks")
 
     click.echo("\n-- 1. compare: the paper's law (printed values) against the record --")
-    before = compare_law(record, paper.law, paper.values, n_folds=n_folds)
+    before, where, figure = _compare_and_map(
+        record, paper.law, paper.values, paper.psd, n_folds, out_dir / "residual_maps_paper.png",
+        lambda metrics: echo_law_errors(paper.law.label, metrics))
     m = before.metrics
-    click.echo(f"RMSE {m['rmse_Nm']:.0f} N m (normalised {m['nrmse']:.3f}) on {m['n_used']} "
-               f"slip samples; the paper's structure refitted: in-sample {m['refit_rmse_Nm']:.0f}"
-               f" N m, cross-validated {m['cv_rmse_Nm']:.0f} N m")
-    maps_before = residual_maps(before, paper.psd)
-    where = summarize(maps_before)
-    click.echo("where it fails:")
-    for sentence in where:
-        click.echo(f"  - {sentence}")
-    figures = [residual_map_figure(maps_before, out_dir / "residual_maps_paper.png",
-                                   title=f"{paper.law.label}: residual (measured - model)")]
+    figures = [figure]
 
     click.echo("\n-- 2. diagnose: which effect is missing? --")
     diagnosis = Diagnosis(paper.law, values=paper.values, n_folds=n_folds,
                           progress=True).fit(record)
     diagnosis_report = diagnosis.to_dict()
     for c in diagnosis.candidates_:
-        click.echo(f"  {c['effect']:18s} improvement {c['improvement']:+7.1%}  "
+        click.echo(f"  model {paper.law.label} + {c['effect']:18s} improvement of the "
+                   f"cross-validated error {c['improvement']:+7.1%}  "
                    f"{c['folds_improved']}/{c['n_folds']} folds  significant="
                    f"{c['significant']!s:5s}  identifiable={c['identifiable']}")
     verdict = diagnosis.verdict_
@@ -127,28 +148,29 @@ def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
     click.echo(f"\n-- 3. add {verdict} and watch the error fall --")
     law = paper.law.with_effects(verdict)
     fitted = diagnosis.scores_[verdict].full.values
-    after = compare_law(record, law, fitted, n_folds=n_folds)
+
+    def echo_fall(a: dict[str, Any]) -> None:
+        click.echo(f"cross-validated RMSE: model {paper.law.label} refitted "
+                   f"{m['cv_rmse_Nm']:.0f} N m -> model {law.label} {a['cv_rmse_Nm']:.0f} N m "
+                   f"({1 - a['cv_rmse_Nm'] / m['cv_rmse_Nm']:.1%} lower)")
+        click.echo(f"in-sample RMSE: model {paper.law.label} refitted {m['refit_rmse_Nm']:.0f} "
+                   f"N m -> model {law.label} {a['rmse_Nm']:.0f} N m")
+
+    after, remaining, figure = _compare_and_map(record, law, fitted, paper.psd, n_folds,
+                                                out_dir / f"residual_maps_{verdict}.png",
+                                                echo_fall)
     # The "before" curve of the figure is the paper's structure refitted to the record, so the
     # picture shows what the effect adds, not what recalibration alone would give.
     refitted = compare_law(record, paper.law, before.metrics["refit_values"],
                            cross_validation=False)
     a = after.metrics
-    click.echo(f"cross-validated RMSE {m['cv_rmse_Nm']:.0f} -> {a['cv_rmse_Nm']:.0f} N m "
-               f"({1 - a['cv_rmse_Nm'] / m['cv_rmse_Nm']:.1%} lower); in-sample "
-               f"{m['refit_rmse_Nm']:.0f} -> {a['rmse_Nm']:.0f} N m")
-    maps_after = residual_maps(after, paper.psd)
-    remaining = summarize(maps_after)
-    click.echo(f"where {law.label} still fails:")
-    for sentence in remaining:
-        click.echo(f"  - {sentence}")
     table = pd.DataFrame([_version_row(paper.law.label, m), _version_row(law.label, a)])
     figures += [
         before_after(refitted.predictions, after.predictions, out_dir / "before_after.png",
                      (f"{paper.law.label} (refitted)", law.label)),
         error_by_version(table, out_dir / "error_by_version.png",
                          title=f"adding {verdict}: cross-validated error ({n_folds} blocks)"),
-        residual_map_figure(maps_after, out_dir / f"residual_maps_{verdict}.png",
-                            title=f"{law.label}: residual (measured - model)"),
+        figure,
     ]
     summary["after"] = {"law": law.label, "metrics": a, "where_it_fails": remaining}
     summary["error"] = {
@@ -162,41 +184,38 @@ def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
 
 
 @click.command()
-@click.option("--out-dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("demo_output"), show_default=True,
-              help="Folder for the figures and summaries.")
-@click.option("--omega", type=float, default=12.6, show_default=True,
-              help="Top-drive speed [rad/s] (the field record's 12.6 rad/s).")
+@report_option("Folder for the figures and summaries.", default=Path("demo_output"),
+               aliases=("--out-dir",))
+@speed_option(help="Top-drive speed [rad/s] (the field record's 12.6 rad/s).")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
               help="Simulated time [s].")
 @click.option("--record", "record_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_RECORD, show_default=True,
+              default=DEFAULT_RECORD,
+              show_default="shipped field_data/synthetic_field_record.toml",
               help="Record the discrepancy story is told on.")
-@click.option("--quick", is_flag=True,
-              help=f"Story on the first {QUICK_WINDOW_S[1]:g} s of the record with "
-                   f"{QUICK_FOLDS} folds instead of all of it with {FULL_FOLDS}.")
+@quick_option(f"Story on the first {QUICK_WINDOW_S[1]:g} s of the record with "
+             f"{QUICK_FOLDS} folds instead of all of it with {FULL_FOLDS}.")
 @reports_errors
-def demo(out_dir: Path, omega: float, duration: float, record_path: Path,
+def demo(report_dir: Path, omega: float, duration: float, record_path: Path,
          quick: bool) -> None:
     """Simulate the paper's string, then compare, diagnose and fix the law on a shipped record."""
-    out_dir.mkdir(parents=True, exist_ok=True)
+    from drillid.plots.response import response_figures
+
+    report_dir.mkdir(parents=True, exist_ok=True)
     click.echo(f"== deterministic response of the paper's field string at {omega:g} rad/s ==")
     string, result, metrics = run_model(DEFAULT_STRING, DEFAULT_PARAMS, omega, duration,
                                         "exponential", None)
     summary = run_summary(string, result, metrics, DEFAULT_PARAMS)
-    figures = out_dir / "response"
-    from drillid.plots.response import response_figures
-
-    written = response_figures(result, metrics, figures,
+    written = response_figures(result, metrics, report_dir / "response",
                                title=f"paper's law, field string, top speed {omega:g} rad/s")
-    write_json(out_dir / "response_summary.json", summary)
+    write_json(report_dir / "response_summary.json", summary)
     click.echo(format_summary(summary))
     click.echo(f"figures: {', '.join(str(p) for p in written)}")
-    click.echo(f"summary: {out_dir / 'response_summary.json'}")
+    click.echo(f"summary: {report_dir / 'response_summary.json'}")
 
-    story = discrepancy_story(record_path, out_dir / "story",
+    story = discrepancy_story(record_path, report_dir / "story",
                               QUICK_FOLDS if quick else FULL_FOLDS,
                               QUICK_WINDOW_S if quick else None)
-    write_json(out_dir / "story_summary.json", story)
+    write_json(report_dir / "story_summary.json", story)
     click.echo(f"figures: {', '.join(story['figures'])}")
-    click.echo(f"summary: {out_dir / 'story_summary.json'}")
+    click.echo(f"summary: {report_dir / 'story_summary.json'}")

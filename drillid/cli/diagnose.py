@@ -6,24 +6,32 @@ from pathlib import Path
 
 import click
 
-from drillid.cli.common import reports_errors, smoothing_option, string_option, write_json
+from drillid.cli.common import (
+    effect_file_option,
+    json_option,
+    lab_data_folder,
+    lab_data_option,
+    page_default,
+    quick_option,
+    record_options,
+    report_option,
+    reports_errors,
+    string_option,
+    write_json,
+)
 
 
-def load_record(data: Path, columns: str | None, window: str | None = None,
+def load_record(data: Path, columns: str | None, window: tuple[float, float] | None = None,
                 resample_hz: float | None = None):
     """Load a record for comparison or diagnosis (records without stick are allowed)."""
-    from drillid.cli.common import parse_range
     from drillid.data import load_measurements
 
-    time_window = None
-    if window:
-        start, stop, _ = parse_range(window, "--window")
-        time_window = (start, stop)
     return load_measurements(data, columns, nan_policy="mask", min_cycles=0,
-                             resample_hz=resample_hz, time_window=time_window)
+                             resample_hz=resample_hz, time_window=window)
 
 
 def split_names(text: str | None) -> list[str] | None:
+    """``"a, b,"`` -> ["a", "b"]; None when the option was not given."""
     if text is None:
         return None
     names = [n.strip() for n in text.split(",") if n.strip()]
@@ -54,18 +62,12 @@ def starting_model(params: Path | None, law_name: str | None):
               help="Starting structure fitted to DATA first: base or paper.")
 @click.option("--effects", default=None,
               help="Candidate effects, comma separated (default: every applicable one).")
-@click.option("--effect-file", "effect_files", multiple=True,
-              type=click.Path(dir_okay=False, path_type=Path),
-              help="Python file registering user effects (repeatable).")
-@click.option("--columns", default=None, help="Column mapping key=source[:unit],...")
-@click.option("--window", default=None, help="Time window START:STOP [s].")
-@click.option("--resample", "resample_hz", type=float, default=None,
-              help="Resample onto a uniform grid at this rate [Hz].")
-@click.option("--lowpass", "lowpass_hz", type=float, default=None,
-              help="Zero-phase low-pass of speed and torque [Hz] (the UFRJ authors use 10).")
-@smoothing_option()
-@click.option("--folds", "n_folds", type=int, default=5, show_default=True,
-              help="Contiguous time blocks of the cross-validation.")
+@effect_file_option()
+@record_options(lowpass_help="Zero-phase low-pass of speed and torque [Hz] (the UFRJ authors "
+                             "use 10).")
+@click.option("--folds", "n_folds", type=click.IntRange(min=2), default=5, show_default=True,
+              help="Contiguous time blocks of the cross-validation (at least 2: each block is "
+                   "predicted by a fit on the others).")
 @click.option("--gap", "gap_s", type=float, default=None,
               help="Gap between test block and training samples [s] (default: from the "
                    "residual correlation time).")
@@ -74,15 +76,14 @@ def starting_model(params: Path | None, law_name: str | None):
               "simulations of it. Default: not scored.")
 @click.option("--threshold", type=float, default=0.02, show_default=True,
               help="Fraction of the CV mean-square error an effect must remove.")
-@click.option("--auto", "auto", is_flag=True,
+@click.option("--auto", "auto", is_flag=True, default=False,
               help="Add significant effects one at a time until none is left.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
-              required=True, help="Output JSON file.")
-@click.option("--report", "report_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=None, help="Folder for the Markdown report and figures.")
+@json_option("Output JSON file.", required=True)
+@report_option("Folder for the Markdown report and figures.")
 @reports_errors
 def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str | None,
-             effect_files: tuple[Path, ...], columns: str | None, window: str | None,
+             effect_files: tuple[Path, ...], columns: str | None,
+             window: tuple[float, float] | None,
              resample_hz: float | None, lowpass_hz: float | None, n_folds: int,
              gap_s: float | None, string_path: Path | None, threshold: float, auto: bool,
              json_path: Path, report_dir: Path | None,
@@ -122,12 +123,14 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
     diagnosis = Diagnosis(law, values=values, effects=names, gap_s=gap_s, **options).fit(record)
     payload = diagnosis.to_dict()
     write_json(json_path, payload)
-    click.echo(f"baseline {payload['model']['law']}: CV RMSE "
+    baseline = payload["model"]["law"]
+    click.echo(f"model {baseline} (refitted on each fold): cross-validated RMSE "
                f"{payload['baseline']['cv_rmse_Nm']:.4g} N m")
     for c in payload["candidates"]:
-        click.echo(f"  {c['effect']:18s} CV RMSE {c['cv_rmse_Nm']:.4g} N m, improvement "
-                   f"{c['improvement']:+.1%}, {c['folds_improved']}/{c['n_folds']} folds, "
-                   f"significant={c['significant']}, identifiable={c['identifiable']}")
+        click.echo(f"  model {baseline} + {c['effect']:18s} cross-validated RMSE "
+                   f"{c['cv_rmse_Nm']:.4g} N m, improvement {c['improvement']:+.1%}, "
+                   f"{c['folds_improved']}/{c['n_folds']} folds, significant={c['significant']}"
+                   f", identifiable={c['identifiable']}")
     verdict = payload["verdict"]
     click.echo(f"verdict: {verdict}")
     if verdict:
@@ -141,15 +144,16 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
 
 
 @click.command("diagnose-lab-report")
-@click.option("--data-dir", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Folder of the real lab record (default ../shared/data/lab_rig_real2018).")
-@click.option("--docs", "docs_dir", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("docs"), show_default=True, help="Where diagnosis-lab.md goes.")
-@click.option("--quick", is_flag=True, help="Fewer folds and a shorter window (for tests).")
+@lab_data_option()
+@report_option("Documentation folder the page diagnosis-lab.md and its figures/ go into "
+               "(default: docs/ of the drillid checkout holding the working folder; required "
+               "elsewhere).", aliases=("--docs",))
+@quick_option("Fewer folds and a shorter window (for tests).")
 @reports_errors
-def diagnose_lab_report(data_dir: Path | None, docs_dir: Path, quick: bool) -> None:
+def diagnose_lab_report(data_dir: Path | None, report_dir: Path | None, quick: bool) -> None:
     """Run the whole diagnosis loop on the real lab record and write docs/diagnosis-lab.md."""
     from drillid.reports.lab_diagnosis import write_report
 
-    path = write_report(data_dir=data_dir, docs_dir=docs_dir, quick=quick)
+    folder = lab_data_folder(data_dir)
+    path = write_report(folder, page_default(report_dir, "--report", "docs"), quick=quick)
     click.echo(f"wrote {path}")

@@ -2,20 +2,39 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import click
+from click.core import ParameterSource
 
 from drillid.cli.common import (
+    executor_options,
+    json_option,
+    out_file_option,
+    page_default,
     params_option,
     parse_range,
+    quick_option,
+    renamed_option,
+    report_option,
     reports_errors,
+    run_options,
+    severity_threshold_option,
+    speed_range_option,
     string_option,
     write_json,
 )
 
+#: Spacing of robust-speed's coarse scan when ``--omega`` gives no STEP [rad/s].
+DEFAULT_GRID_STEP = 1.0
 
-def _sampler(params, string_path, duration, seed, workers, scheduler, psd_scale=1.0):
+
+def _sampler(params: Path, string_path: Path, duration: float, seed: int,
+             workers: int | None, scheduler: str | None, psd_scale: float = 1.0
+             ) -> tuple[Any, Any]:
+    """A common-random-numbers sampler of the stochastic model and the executor it runs on."""
     from drillid.design.sampler import CommonRandomSampler
     from drillid.model.params_io import ModelParameters
     from drillid.model.string import StringDescription
@@ -29,26 +48,18 @@ def _sampler(params, string_path, duration, seed, workers, scheduler, psd_scale=
                                executor=executor, psd_scale=psd_scale), executor
 
 
-def _common(function):
+def _common(function: Callable) -> Callable:
+    """The options robust-speed and robust-design share (the model, the risk, where to run)."""
     options = [
-        params_option(help="Parameter file."),
-        string_option(help="String description."),
-        click.option("--threshold", type=float, default=0.5, show_default=True,
-                     help="Severity threshold on gamma."),
+        run_options("Length of each run [s] (steady state: its second half)."),
+        severity_threshold_option(),
         click.option("--risk", type=float, default=0.05, show_default=True,
                      help="Acceptable P(gamma > threshold)."),
         click.option("--confidence", type=float, default=0.95, show_default=True,
                      help="One-sided confidence of the bound on that probability."),
-        click.option("--duration", type=float, default=2000.0, show_default=True,
-                     help="Length of each run [s] (steady state: its second half)."),
-        click.option("--seed", type=int, default=0, show_default=True, help="Root seed."),
-        click.option("--workers", type=int, default=None,
-                     help="Local worker processes (default: all cores)."),
-        click.option("--scheduler", default=None, help="Dask scheduler address."),
-        click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
-                     default=None, help="Write the result as JSON."),
-        click.option("--report", type=click.Path(file_okay=False, path_type=Path),
-                     default=None, help="Folder for figures."),
+        executor_options(),
+        json_option("Write the result as JSON."),
+        report_option("Folder for figures."),
     ]
     for option in reversed(options):
         function = option(function)
@@ -57,10 +68,11 @@ def _common(function):
 
 @click.command("robust-speed")
 @_common
-@click.option("--omega-range", default="6:27", show_default=True,
-              help="Searched speeds LOW:HIGH [rad/s].")
-@click.option("--grid-step", type=float, default=1.0, show_default=True,
-              help="Spacing of the coarse scan [rad/s].")
+@speed_range_option(f"6:27:{DEFAULT_GRID_STEP:g}", "Searched speeds LOW:HIGH[:STEP] [rad/s]; "
+                    f"STEP is the spacing of the coarse scan (default {DEFAULT_GRID_STEP:g}).",
+                    single=False, aliases=("--omega-range",))
+@click.option("--grid-step", type=float, default=None, hidden=True,
+              help="Old spelling of the STEP of --omega LOW:HIGH:STEP.")
 @click.option("--resolution", type=float, default=0.25, show_default=True,
               help="Width to which each boundary is bisected [rad/s].")
 @click.option("--max-samples", type=int, default=500, show_default=True,
@@ -68,13 +80,24 @@ def _common(function):
 @click.option("--psd-scales", default="", help="Also report Omega* with eta's std scaled by "
               "these factors, e.g. 1,5,14 (the paper's text suggests std 20 %, 14x its PSD).")
 @reports_errors
-def robust_speed(params, string_path, threshold, risk, confidence, duration, seed, workers,
-                 scheduler, json_path, report, omega_range, grid_step, resolution, max_samples,
-                 psd_scales):
+def robust_speed(params: Path, string_path: Path, duration: float, seed: int, threshold: float,
+                 risk: float, confidence: float, workers: int | None, scheduler: str | None,
+                 json_path: Path | None, report_dir: Path | None,
+                 omega: tuple[float, float, float | None], grid_step: float | None,
+                 resolution: float, max_samples: int, psd_scales: str) -> None:
     """The lowest top speed whose upper confidence bound on P(gamma > THRESHOLD) <= RISK."""
     from drillid.design.robust_speed import RobustSpeed, deterministic_threshold
 
-    low, high, _ = parse_range(omega_range, "--omega-range")
+    low, high, step = omega
+    if grid_step is not None:
+        if step is not None and click.get_current_context().get_parameter_source(
+                "omega") is ParameterSource.COMMANDLINE:
+            raise click.UsageError("--grid-step is the old spelling of the STEP of --omega "
+                                   "LOW:HIGH:STEP: give --omega only")
+        click.echo("warning: --grid-step is deprecated, use --omega LOW:HIGH:STEP (the old "
+                   "spelling will be removed)", err=True)
+        step = grid_step
+    grid_step = step if step is not None else DEFAULT_GRID_STEP
     scales = [float(s) for s in psd_scales.split(",") if s.strip()] if psd_scales else []
     sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler)
     try:
@@ -103,10 +126,10 @@ def robust_speed(params, string_path, threshold, risk, confidence, duration, see
         executor.close()
     if json_path is not None:
         write_json(json_path, result)
-    if report is not None:
+    if report_dir is not None:
         from drillid.plots.design import risk_curve
 
-        risk_curve(result, report / "risk_curve.png")
+        risk_curve(result, report_dir / "risk_curve.png")
     click.echo(result["message"])
     click.echo(f"realizations: {result['realizations']} (against {result['grid_realizations']} "
                f"for {result['grid_description']})")
@@ -117,9 +140,14 @@ def robust_speed(params, string_path, threshold, risk, confidence, duration, see
 
 @click.command("robust-design")
 @_common
-@click.option("--omega-range", default="4:9", show_default=True, help="Bounds of Omega [rad/s].")
-@click.option("--wob-scale-range", default="0.6:1.2", show_default=True,
-              help="Bounds of the weight-on-bit scale on b0.")
+@speed_range_option("4:9", "Bounds LOW:HIGH of Omega [rad/s].", single=False, step=False,
+                    aliases=("--omega-range",))
+@click.option("--wob-scale", "wob_scale", default="0.6:1.2", show_default=True,
+              metavar="LOW:HIGH",
+              callback=lambda _context, param, value: _interval(value, param.opts[0]),
+              help="Bounds LOW:HIGH of the weight-on-bit scale on b0.")
+@renamed_option("--wob-scale-range", "--wob-scale", "wob_scale",
+                callback=lambda _context, param, value: _interval(value, param.opts[0]))
 @click.option("--gamma-max", type=float, default=0.4, show_default=True,
               help="Bound on the mean severity.")
 @click.option("--objective", type=click.Choice(["min-omega", "max-rop"]), default="min-omega",
@@ -128,14 +156,16 @@ def robust_speed(params, string_path, threshold, risk, confidence, duration, see
               help="Realizations per design point.")
 @click.option("--grid", default="6x4", show_default=True, help="Design grid NOMEGAxNSCALE.")
 @reports_errors
-def robust_design(params, string_path, threshold, risk, confidence, duration, seed, workers,
-                  scheduler, json_path, report, omega_range, wob_scale_range, gamma_max,
-                  objective, samples, grid):
+def robust_design(params: Path, string_path: Path, duration: float, seed: int,
+                  threshold: float, risk: float, confidence: float, workers: int | None,
+                  scheduler: str | None, json_path: Path | None, report_dir: Path | None,
+                  omega: tuple[float, float, None], wob_scale: tuple[float, float],
+                  gamma_max: float, objective: str, samples: int, grid: str) -> None:
     """Optimise (Omega, WOB scale) on a surrogate with Ipopt, under risk and mean-gamma bounds."""
     from drillid.design.design_vector import DesignVectorStudy
 
-    omega_low, omega_high, _ = parse_range(omega_range, "--omega-range")
-    scale_low, scale_high, _ = parse_range(wob_scale_range, "--wob-scale-range")
+    omega_low, omega_high, _ = omega
+    scale_low, scale_high = wob_scale
     try:
         shape = tuple(int(v) for v in grid.lower().split("x"))
         assert len(shape) == 2
@@ -153,10 +183,10 @@ def robust_design(params, string_path, threshold, risk, confidence, duration, se
     result = study.to_dict()
     if json_path is not None:
         write_json(json_path, result)
-    if report is not None:
+    if report_dir is not None:
         from drillid.plots.design import design_map
 
-        design_map(study, report / "design_map.png")
+        design_map(study, report_dir / "design_map.png")
     click.echo(result["message"])
     verification = result["verification"]
     if verification:
@@ -165,7 +195,19 @@ def robust_design(params, string_path, threshold, risk, confidence, duration, se
                    f"mean gamma {verification['gamma_mean']:.3f}")
 
 
-def describe_deterministic(deterministic: dict, threshold: float, high: float) -> str:
+def _interval(text: str | None, name: str) -> tuple[float, float] | None:
+    """``LOW:HIGH`` -> (low, high), a search interval (HIGH > LOW, no step)."""
+    if text is None:
+        return None
+    low, high, step = parse_range(text, name, single=False)
+    if step is not None:
+        raise click.BadParameter(f"{text!r}: give LOW:HIGH, a search interval (no STEP)",
+                                 param_hint=name)
+    return low, high
+
+
+def describe_deterministic(deterministic: dict[str, Any], threshold: float, high: float) -> str:
+    """One line on the deterministic model's threshold speed (or why it has none)."""
     if deterministic["falls_below_at"] is not None:
         return (f"deterministic threshold: gamma < {threshold:g} above "
                 f"{deterministic['falls_below_at']:.3f} rad/s")
@@ -176,20 +218,22 @@ def describe_deterministic(deterministic: dict, threshold: float, high: float) -
 
 
 @click.command("design-report")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Page to write (default docs/design.md).")
+@out_file_option("Page to write; its figures go to figures/ beside it (default: "
+                 "docs/design.md of the drillid checkout holding the working folder; required "
+                 "elsewhere).")
 @params_option(help="Parameter file.")
 @string_option(help="String description.")
-@click.option("--workers", type=int, default=None, help="Local worker processes.")
-@click.option("--quick", is_flag=True, help="Short runs and few samples (for tests).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes (default: every available core).")
+@quick_option("Short runs and few samples (for tests).")
 @reports_errors
-def design_report(out, params, string_path, workers, quick):
+def design_report(out: Path | None, params: Path, string_path: Path, workers: int | None,
+                  quick: bool) -> None:
     """Answer the paper's robust-speed question and write docs/design.md."""
-    from drillid.cli.common import REPOSITORY_ROOT
     from drillid.reports.design_report import write_design_report
     from drillid.sweep.executors import SerialExecutor, make_executor
 
-    out = out or REPOSITORY_ROOT / "docs" / "design.md"
+    out = page_default(out, "--out", "docs/design.md")
     executor = SerialExecutor() if workers == 1 else make_executor(workers)
     try:
         path = write_design_report(out, params, string_path, executor, quick=quick,

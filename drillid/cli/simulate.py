@@ -3,20 +3,33 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
 from drillid.cli.common import (
-    DEFAULT_STRING,
+    json_option,
+    out_file_option,
     params_option,
+    report_option,
     reports_errors,
+    speed_option,
+    string_option,
     write_json,
 )
 from drillid.simulate.schemes import DEFAULT_SCHEME, SCHEMES
 
 
-def run_summary(string, result, metrics, params_path) -> dict:
-    """The JSON summary of one run (shared by ``simulate`` and ``demo``)."""
+def run_summary(string: Any, result: Any, metrics: Any, params_path: Path) -> dict[str, Any]:
+    """The JSON summary of one run (shared by ``simulate`` and ``demo``).
+
+    Parameters
+    ----------
+    string, result, metrics
+        What :func:`run_model` returns.
+    params_path
+        The parameter file the run used (recorded).
+    """
     return {
         "natural_frequencies_hz": string.reduced.all_frequencies_hz[:10],
         "omega_rad_s": result.omega,
@@ -41,14 +54,30 @@ def run_summary(string, result, metrics, params_path) -> dict:
     }
 
 
-def run_model(config, params, omega, duration, scheme, dt, seed=None, eta_scale=1.0):
-    """Load the string and parameters, simulate, and return (string, result, metrics)."""
+def run_model(string_path: Path, params: Path, omega: float, duration: float, scheme: str,
+              dt: float | None, seed: int | None = None, eta_scale: float = 1.0
+              ) -> tuple[Any, Any, Any]:
+    """Load the string and parameters, simulate, and return (string, result, metrics).
+
+    Parameters
+    ----------
+    string_path, params
+        String description and parameter file.
+    omega, duration
+        Top-drive speed [rad/s] and simulated time [s].
+    scheme, dt
+        Time-stepping scheme and step [s] (None: the scheme's default).
+    seed
+        Seed of a realization of eta (a stochastic run); None for the deterministic law.
+    eta_scale
+        Multiplies the standard deviation of eta (its PSD scale).
+    """
     from drillid.model.gaussian import GaussianProcess
     from drillid.model.params_io import ModelParameters
     from drillid.model.string import StringDescription
     from drillid.simulate.runner import Simulator
 
-    string = StringDescription.from_toml(config)
+    string = StringDescription.from_toml(string_path)
     parameters = ModelParameters.read(params)
     string = parameters.apply_to_string(string)
     simulator = Simulator(string, parameters.law, scheme=scheme, dt=dt)
@@ -72,11 +101,10 @@ def run_model(config, params, omega, duration, scheme, dt, seed=None, eta_scale=
 
 
 @click.command()
-@click.option("--config", type=click.Path(dir_okay=False, path_type=Path),
-              default=DEFAULT_STRING, show_default=True,
-              help="String description file (sections, mesh, modes, damping).")
+@string_option(help="String description file (sections, mesh, modes, damping).",
+               aliases=("--config",))
 @params_option(help="Bit-rock parameter file (as written by `drillid calibrate`).")
-@click.option("--omega", type=float, required=True, help="Top-drive speed [rad/s].")
+@speed_option(default=None, help="Top-drive speed [rad/s].")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
               help="Simulated time [s].")
 @click.option("--scheme", type=click.Choice(sorted(SCHEMES)), default=DEFAULT_SCHEME,
@@ -84,30 +112,30 @@ def run_model(config, params, omega, duration, scheme, dt, seed=None, eta_scale=
 @click.option("--dt", type=float, default=None, help="Time step [s] (default: the scheme's).")
 @click.option("--seed", type=int, default=None,
               help="Seed of a realization of eta (stochastic run); omit for the deterministic law.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Write the time series (50 Hz) to this Parquet file.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
-              default=None, help="Write the summary to this JSON file.")
-@click.option("--figures", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Write figures (PNG) into this folder.")
+@out_file_option("Write the time series (50 Hz) to this Parquet file.")
+@json_option("Write the summary to this JSON file.")
+@report_option("Write figures (PNG) into this folder.", aliases=("--figures",))
 @reports_errors
-def simulate(config, params, omega, duration, scheme, dt, seed, out, json_path, figures):
+def simulate(string_path: Path, params: Path, omega: float, duration: float, scheme: str,
+             dt: float | None, seed: int | None, out: Path | None, json_path: Path | None,
+             report_dir: Path | None) -> None:
     """Simulate the string at top speed OMEGA and report the steady-state response."""
-    string, result, metrics = run_model(config, params, omega, duration, scheme, dt, seed)
+    string, result, metrics = run_model(string_path, params, omega, duration, scheme, dt, seed)
     summary = run_summary(string, result, metrics, params)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         result.frame().to_parquet(out, index=False)
     if json_path is not None:
         write_json(json_path, summary)
-    if figures is not None:
+    if report_dir is not None:
         from drillid.plots.response import response_figures
 
-        response_figures(result, metrics, figures)
+        response_figures(result, metrics, report_dir)
     click.echo(format_summary(summary))
 
 
-def format_summary(summary: dict) -> str:
+def format_summary(summary: dict[str, Any]) -> str:
+    """The printed summary of one run (from :func:`run_summary`)."""
     frequencies = ", ".join(f"{f:.3f}" for f in summary["natural_frequencies_hz"][:5])
     period = summary["period_s"]
     lines = [

@@ -7,35 +7,30 @@ from pathlib import Path
 import click
 
 from drillid.cli.common import (
-    params_option,
+    report_option,
     reports_errors,
-    string_option,
+    run_options,
+    speed_option,
     write_json,
 )
 
 
 @click.command()
-@params_option(exists=True)
-@string_option(exists=True)
-@click.option("--omega", type=float, default=12.6, show_default=True,
-              help="Top speed [rad/s] (the field record: 12.6).")
-@click.option("--duration", type=float, default=2000.0, show_default=True,
-              help="Length of each run [s].")
-@click.option("--seed", type=int, default=0, show_default=True, help="Root seed.")
-@click.option("--cycles", type=int, default=750, show_default=True,
+@run_options()
+@speed_option(help="Top speed [rad/s] (the field record: 12.6).")
+@click.option("--cycles", type=click.IntRange(min=1), default=750, show_default=True,
               help="Stick-slip cycles to collect for the densities (the paper: 750).")
-@click.option("--max-realizations", type=int, default=50, show_default=True,
+@click.option("--max-realizations", type=click.IntRange(min=1), default=50, show_default=True,
               help="Upper bound on the runs used to collect the cycles.")
-@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
-              help="Folder for the figures and stochastic.json.")
+@report_option("Folder for the figures and stochastic.json.", required=True, aliases=("--out",))
 @reports_errors
-def stochastic(params: Path, string_path: Path, omega: float, duration: float, seed: int,
-               cycles: int, max_realizations: int, out: Path) -> None:
+def stochastic(params: Path, string_path: Path, duration: float, seed: int, omega: float,
+               cycles: int, max_realizations: int, report_dir: Path) -> None:
     """Make the paper's Figs 7-10 for one top speed of the stochastic model.
 
     Two realizations of eta (Fig. 7), torque against bit speed for one realization (Fig. 8),
     deterministic against stochastic steady state (Fig. 9) and the densities of the stick and
-    slip durations over at least --cycles cycles (Fig. 10), plus OUT/stochastic.json.
+    slip durations over at least --cycles cycles (Fig. 10), plus REPORT/stochastic.json.
     """
     from drillid.cli.sweep import load_model
     from drillid.errors import ConfigError
@@ -50,17 +45,17 @@ def stochastic(params: Path, string_path: Path, omega: float, duration: float, s
     simulator = StochasticSimulator(string, model.law, model.values, model.psd)
     times, etas = simulator.process(duration).times, simulator.process(duration).sample_many(
         [realization_seed(seed, 0, 0), realization_seed(seed, 0, 1)])
-    figure_7 = plots.plot_eta_realizations(times, etas, out / "fig07_eta.png")
+    figure_7 = plots.plot_eta_realizations(times, etas, report_dir / "fig07_eta.png")
     stochastic_run = simulator.run(omega, duration, realization_seed(seed, 0, 0))
     deterministic_run = simulator.run(omega, duration, None)
-    figure_8 = plots.plot_torque_speed(stochastic_run, out / "fig08_torque_speed.png")
+    figure_8 = plots.plot_torque_speed(stochastic_run, report_dir / "fig08_torque_speed.png")
     window = (0.6 * duration, 0.65 * duration)  # 1200-1300 s of a 2000-s run, as Fig. 9
     figure_9 = plots.plot_steady_state(deterministic_run, stochastic_run,
-                                       out / "fig09_steady_state.png", window)
+                                       report_dir / "fig09_steady_state.png", window)
     statistics = stick_slip_statistics(simulator, omega, min_cycles=cycles, duration=duration,
                                        root_seed=seed, max_realizations=max_realizations,
                                        progress=True)
-    figure_10 = plots.plot_stick_slip_densities(statistics, out / "fig10_stick_slip.png")
+    figure_10 = plots.plot_stick_slip_densities(statistics, report_dir / "fig10_stick_slip.png")
     summary = {
         "omega_rad_s": omega,
         "eta_std_psd": model.psd.std(),
@@ -71,7 +66,7 @@ def stochastic(params: Path, string_path: Path, omega: float, duration: float, s
         "figures": [figure_7, figure_8, figure_9, figure_10],
         "params": str(params),
     }
-    write_json(out / "stochastic.json", summary)
+    write_json(report_dir / "stochastic.json", summary)
     if not statistics.sticks:
         click.echo(f"the bit never sticks at {omega:g} rad/s with these parameters (minimum "
                    "speed above the stick threshold): no stick phase, Fig. 10 is empty")
@@ -79,4 +74,4 @@ def stochastic(params: Path, string_path: Path, omega: float, duration: float, s
         click.echo(f"{statistics.n_cycles} cycles from {statistics.n_realizations} realizations:"
                    f" mean stick {statistics.stick_durations_s.mean():.2f} s, mean slip "
                    f"{statistics.slip_durations_s.mean():.2f} s")
-    click.echo(f"wrote {out}")
+    click.echo(f"wrote {report_dir}")

@@ -3,19 +3,28 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 
 from drillid.cli.common import (
-    params_option,
-    parse_range,
+    executor_options,
     reports_errors,
-    string_option,
+    run_options,
+    severity_threshold_option,
+    speed_range_option,
 )
 
 
-def load_model(params: Path, string_path: Path):
-    """The parameter file and the string, with string-level values of a calibrated file."""
+def load_model(params: Path, string_path: Path) -> tuple[Any, Any]:
+    """The parameter file and the string, with string-level values of a calibrated file.
+
+    Returns
+    -------
+    tuple
+        (:class:`~drillid.model.params_io.ModelParameters`,
+        :class:`~drillid.model.string.StringDescription`).
+    """
     from drillid.model.params_io import ModelParameters
     from drillid.model.string import StringDescription
 
@@ -24,37 +33,28 @@ def load_model(params: Path, string_path: Path):
 
 
 @click.command()
-@params_option(exists=True)
-@string_option(exists=True)
-@click.option("--omega", default="6:27:1", show_default=True,
-              help="Top speeds START:STOP:STEP in rad/s (STOP included).")
+@run_options()
+@speed_range_option("6:27:1", "Top speeds START:STOP:STEP in rad/s (STOP included; 10:10:1 is "
+                    "the one speed 10).")
 @click.option("--samples", type=int, default=500, show_default=True,
               help="Realizations per speed (the paper: 500).")
-@click.option("--duration", type=float, default=2000.0, show_default=True,
-              help="Length of each run [s].")
 @click.option("--steady-from", type=float, default=None,
               help="Start of the steady-state window [s]; default the second half of each run.")
-@click.option("--seed", type=int, default=0, show_default=True,
-              help="Root seed; realization (i, j) uses SeedSequence(seed, spawn_key=(i, j)).")
-@click.option("--threshold", type=float, default=0.5, show_default=True,
-              help="Severity threshold of P(gamma > threshold).")
+@severity_threshold_option()
 @click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True,
               help="Results folder (created; an existing sweep there is resumed).")
-@click.option("--scheduler", default=None,
-              help="Dask scheduler address (tcp://host:8786); default a local process pool.")
+@executor_options()
 @click.option("--connect-timeout", type=float, default=10.0, show_default=True,
               help="Seconds to wait for the Dask scheduler.")
-@click.option("--workers", type=int, default=None,
-              help="Local worker processes; default every available core.")
 @click.option("--chunk", type=int, default=None,
               help="Realizations per task (default: about 8 tasks per worker, at most 25).")
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Show a progress bar with the ETA.")
 @reports_errors
-def sweep(params: Path, string_path: Path, omega: str, samples: int, duration: float,
-          steady_from: float | None, seed: int, threshold: float, out: Path,
-          scheduler: str | None, connect_timeout: float, workers: int | None,
-          chunk: int | None, progress: bool) -> None:
+def sweep(params: Path, string_path: Path, duration: float, seed: int,
+          omega: tuple[float, float, float | None], samples: int, steady_from: float | None,
+          threshold: float, out: Path, workers: int | None, scheduler: str | None,
+          connect_timeout: float, chunk: int | None, progress: bool) -> None:
     """Estimate the statistics of the stick-slip severity over a range of top speeds.
 
     Per speed: mean severity, its 5-95 % band and P(gamma > threshold) with a Wilson interval,
@@ -69,9 +69,10 @@ def sweep(params: Path, string_path: Path, omega: str, samples: int, duration: f
     from drillid.sweep.plan import SweepConfig, omega_grid
     from drillid.sweep.run import run_sweep
 
-    start, stop, step = parse_range(omega, "--omega")
+    start, stop, step = omega
     if step is None:
-        raise SweepError(f"--omega {omega!r} needs a step, START:STOP:STEP (e.g. 6:27:1)")
+        raise SweepError(f"--omega {start:g}:{stop:g} needs a step, START:STOP:STEP (e.g. "
+                         "6:27:1, or 10:10:1 for one speed)")
     if scheduler and workers is not None:
         raise click.UsageError("--workers sets the local pool; with --scheduler the cluster's "
                                "workers are used: give one or the other")

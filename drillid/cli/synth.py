@@ -2,23 +2,24 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import click
 
-from drillid.cli.common import reports_errors
+from drillid.cli.common import out_file_option, reports_errors, speed_option
 
 
 @click.command("synth")
 @click.option("--hidden", default="none", show_default=True,
               help="Effect hidden in the record (stiction, viscous, rock_drift, "
                    "rock_drift_depth, wob_coupling, sensor_lag, top_drive) or 'none'.")
-@click.option("--out", "out", required=True, type=click.Path(dir_okay=False),
-              help="Output file, .csv or .parquet; the data card is written next to it (.toml).")
+@out_file_option("Output file, .csv or .parquet; the data card is written next to it (.toml).",
+                 required=True)
 @click.option("--eta-scale", default=1.0, show_default=True, type=float,
               help="Multiplies the standard deviation of eta (1: the paper's PSD).")
 @click.option("--duration", default=600.0, show_default=True, type=float,
               help="Record length [s].")
-@click.option("--omega", default=12.6, show_default=True, type=float,
-              help="Top-drive speed [rad/s].")
+@speed_option(help="Top-drive speed [rad/s].")
 @click.option("--seed", default=0, show_default=True, type=click.IntRange(min=0),
               help="Seed; the record is a deterministic function of the options.")
 @click.option("--sample-rate", default=50.0, show_default=True, type=float,
@@ -29,9 +30,9 @@ from drillid.cli.common import reports_errors
               help="Bit-speed sensor noise std [rad/s] (default 0.05).")
 @click.option("--torque-noise", default=None, type=float,
               help="Torque sensor noise std [N m] (default 100).")
-@click.option("--no-card", is_flag=True, help="Do not write the TOML data card.")
+@click.option("--no-card", is_flag=True, default=False, help="Do not write the TOML data card.")
 @reports_errors
-def synth(hidden: str, out: str, eta_scale: float, duration: float, omega: float, seed: int,
+def synth(hidden: str, out: Path, eta_scale: float, duration: float, omega: float, seed: int,
           sample_rate: float, smoothing: float, speed_noise: float | None,
           torque_noise: float | None, no_card: bool) -> None:
     """Simulate the paper's field string and write what a downhole sub would record.

@@ -1,4 +1,5 @@
-"""Measurement data: loading, unit conversion, checks and preprocessing.
+"""Measurement data: loading, unit conversion, checks, preprocessing and the record as a fit
+sees it.
 
 Typical use::
 
@@ -24,6 +25,13 @@ from drillid.data.columns import (
     read_data_card,
 )
 from drillid.data.load import Measurements, load_measurements
+from drillid.data.prepared import (
+    PreparedData,
+    default_margin,
+    prepare_data,
+    slip_mask,
+    with_smoothing,
+)
 from drillid.data.preprocess import (
     Phases,
     bit_acceleration,
@@ -31,7 +39,6 @@ from drillid.data.preprocess import (
     mean_cycle,
     segment_cycles,
     segment_phases,
-    slip_mask,
     stick_threshold,
 )
 from drillid.data.units import UNITS, conversion_factor, known_units, to_si
@@ -46,8 +53,10 @@ __all__ = [
     "DataCard",
     "Measurements",
     "Phases",
+    "PreparedData",
     "bit_acceleration",
     "conversion_factor",
+    "default_margin",
     "detect_glitches",
     "fill_gaps",
     "find_erratic",
@@ -58,10 +67,12 @@ __all__ = [
     "lowpass",
     "mean_cycle",
     "parse_column_mapping",
+    "prepare_data",
     "read_data_card",
     "segment_cycles",
     "segment_phases",
     "slip_mask",
     "stick_threshold",
     "to_si",
+    "with_smoothing",
 ]

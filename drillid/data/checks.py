@@ -15,6 +15,7 @@ import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
 from scipy.ndimage import uniform_filter1d
 from scipy.signal import savgol_filter
+from scipy.stats import norm
 
 from drillid.errors import DataError
 
@@ -29,6 +30,17 @@ SAMPLING_TOLERANCE = 0.01
 #: 60 rad/s is about 570 rpm, beyond any drill string or lab rig, while typical rpm readings
 #: (60-200 rpm) exceed it.
 RPM_SUSPICION_RAD_S = 60.0
+
+#: Record-wise false-alarm probability of the spike check: the chance that a record of clean
+#: channels (a smooth signal plus Gaussian noise, white or coloured) has any sample flagged.
+#: :func:`detect_glitches` shares it among the channels.
+SPIKE_FALSE_ALARM = 0.01
+
+#: Two-sided Gaussian tail probability per sample for growing a detected spike into its flanks.
+#: Only samples next to a detected spike are tested at this level, so it sets how much of a
+#: glitch's edge is masked (1 %: about one clean neighbour in a hundred joins), not how often a
+#: clean record is flagged.
+SPIKE_FLANK_LEVEL = 0.01
 
 
 def check_time(time: np.ndarray) -> None:
@@ -168,19 +180,68 @@ def _odd_window(window_s: float, sample_rate_hz: float, minimum: int) -> int:
     return samples + 1 - samples % 2
 
 
+def spike_threshold(count: int, false_alarm: float = SPIKE_FALSE_ALARM) -> float:
+    """Number of standard deviations that ``count`` Gaussian samples all stay within.
+
+    The union (Bonferroni) bound gives ``P(any |z_i| > c) <= count * 2 Q(c)`` whatever the
+    correlation between the samples, so ``c = Q^-1(false_alarm / (2 count))`` keeps the chance
+    that any of ``count`` clean samples crosses it at most ``false_alarm``: about 5.1 for 30 000
+    samples and 1 %, 5.7 for a million, growing only like ``sqrt(2 ln count)``.
+
+    Parameters
+    ----------
+    count
+        Number of samples tested.
+    false_alarm
+        Allowed probability that any of them is flagged, in (0, 1).
+
+    Returns
+    -------
+    float
+        The threshold ``c`` in standard deviations.
+    """
+    if not 0.0 < false_alarm < 1.0:
+        raise DataError(f"false_alarm must lie in (0, 1), got {false_alarm}")
+    return float(norm.isf(false_alarm / (2.0 * max(int(count), 1))))
+
+
 def find_spikes(
     values: np.ndarray,
     sample_rate_hz: float,
     window_s: float = 0.075,
-    threshold: float = 6.0,
-    chunk: int = 200_000,
+    false_alarm: float = SPIKE_FALSE_ALARM,
+    chunk: int = 50_000,
 ) -> np.ndarray:
-    """Hampel filter: flag samples far from their local median.
+    """Flag samples (single or in short bursts) that jump away from their neighbours and back.
 
-    A sample is a spike when ``|x - median| > threshold * 1.4826 * MAD``, median and MAD (median
-    absolute deviation about that median) taken over a centred window. 1.4826 makes the MAD a
-    standard deviation for Gaussian noise, so ``threshold = 6`` is a six-sigma test that clean
-    noise essentially never fails, while the median ignores the spike itself.
+    Each sample ``x_i`` is compared with a centred window of ``w`` samples around it in two ways:
+
+    * ``r_lin = x_i - mean(the other w - 1 samples)``, a linear filter of the record: on
+      Gaussian noise, white or coloured, it is exactly Gaussian, so its robust standard
+      deviation over the record, ``sigma = 1.4826 * MAD(r_lin)``, and the Gaussian tail give an
+      honest false-alarm rate;
+    * ``r_med = x_i - median(window)`` (the Hampel residual), which a nearby spike does not drag
+      and which is zero on any monotone stretch, steps included, so a sharp but clean corner of
+      a stick-slip signal is not a spike.
+
+    A sample is a spike when both residuals have the same sign and both exceed
+    ``c * max(sigma, s_i, q / sqrt(12))``: ``c`` = :func:`spike_threshold` of the number of
+    samples and ``false_alarm``; ``s_i = 1.4826 * MAD`` of the window, the local spread, which
+    keeps a fast but clean swing of the signal from counting; ``q / sqrt(12)`` the rounding
+    noise of a channel recorded with resolution ``q``. Because every sample flagged has
+    ``|r_lin| > c * sigma``, the chance that a channel of a slowly varying signal plus
+    stationary Gaussian noise has any spike flagged is at most ``false_alarm`` (up to the error
+    of ``sigma``'s estimate, well under 1 % for thousands of samples), for any record length
+    and noise spectrum. Samples next to a spike whose residuals have its sign and exceed the
+    per-sample :data:`SPIKE_FLANK_LEVEL` threshold (2.6 sigma) join it, so a glitch's edges are
+    masked with its peak.
+
+    In a 10-minute 50 Hz record of white noise (``c`` about 5.1; 5.4 when
+    :func:`detect_glitches` shares 1 % among five channels) a single-sample spike of 12 sigma is
+    found every time and one of 8 sigma nine times in ten; bursts need more at 50 Hz, where a
+    few samples of the burst already widen the 11-sample window's spread. A glitch on top of a
+    swing of the signal as large as itself (a dip as the speed steps up) stands out against the
+    window's spread only if it is several times larger.
 
     Parameters
     ----------
@@ -189,12 +250,12 @@ def find_spikes(
     sample_rate_hz
         Sample rate, to turn ``window_s`` into samples.
     window_s
-        Window length. It must be several times a spike's width (about 10 ms on the UFRJ rig,
-        whose spikes are short dips) so the median is not dragged by the spike, yet short against
-        a stick-slip cycle so the signal's own swing does not inflate the MAD. 75 ms finds 32 of
-        the 33 isolated top-speed dips of the UFRJ record and nothing on its clean channels.
-    threshold
-        Number of robust standard deviations.
+        Window length, at least 11 samples. It must be more than twice a burst's length so the
+        median is not dragged by the burst (the UFRJ rig's dips last 5-9 ms), yet short against
+        a stick-slip cycle so the signal's own swing stays out of the residuals. 75 ms finds
+        the isolated top-speed dips of the UFRJ record and nothing on its other channels.
+    false_alarm
+        Allowed probability that a clean channel has any sample flagged.
     chunk
         Samples processed at a time, bounding memory for long records.
 
@@ -206,29 +267,57 @@ def find_spikes(
     window = _odd_window(window_s, sample_rate_hz, 11)
     half = window // 2
     finite = np.isfinite(values)
-    if finite.sum() < window:
+    count = int(finite.sum())
+    if count < window:
         return np.zeros(values.size, dtype=bool)
     filled = fill_gaps(values)
     # Reflecting (not repeating) the ends keeps the first and last windows' spread honest.
     padded = np.pad(filled, half, mode="reflect")
-    spread = float(np.median(np.abs(filled - np.median(filled))))
-    scales: list[np.ndarray] = []
-    medians: list[np.ndarray] = []
+    # Running sums of the channel less its median: an offset large against the noise (a depth in
+    # metres, a WOB in newtons) would otherwise cost the differences their last digits.
+    offset = float(np.median(filled))
+    sums = np.concatenate([[0.0], np.cumsum(padded - offset)])
+    linear = filled - offset - (sums[window:] - sums[:-window] - (filled - offset)) / (window - 1)
+    hampel = np.empty(values.size)
+    spread = np.empty(values.size)
     for start in range(0, values.size, chunk):
         stop = min(values.size, start + chunk)
         windows = sliding_window_view(padded[start : stop + 2 * half], window)
         median = np.median(windows, axis=1)
-        mad = np.median(np.abs(windows - median[:, None]), axis=1)
-        scales.append(1.4826 * mad)
-        medians.append(median)
-    scale = np.concatenate(scales)
-    median = np.concatenate(medians)
-    # A MAD from a few dozen samples is itself noisy and now and then far below the true noise
-    # level, which would turn ordinary noise into "spikes". Half the record's typical local scale
-    # is a floor that only real outliers clear; a tiny absolute floor covers flat signals.
-    floor = max(0.5 * float(np.median(scale)), 1e-9 * spread, np.finfo(float).tiny)
-    scale = np.maximum(scale, floor)
-    return (np.abs(filled - median) > threshold * scale) & finite
+        hampel[start:stop] = filled[start:stop] - median
+        spread[start:stop] = 1.4826 * np.median(np.abs(windows - median[:, None]), axis=1)
+    noise = 1.4826 * float(np.median(np.abs(linear[finite] - np.median(linear[finite]))))
+    levels = np.unique(filled[finite])
+    resolution = float(np.min(np.diff(levels))) if levels.size > 1 else 0.0
+    # A quantised channel's rounding noise, and float round-off on a constant one, are floors
+    # that keep a MAD of exactly zero from turning every last-digit change into a spike.
+    floor = max(
+        resolution / np.sqrt(12.0),
+        1e-12 * float(np.max(np.abs(filled[finite]))),
+        np.finfo(float).tiny,
+    )
+    scale = np.maximum(np.maximum(spread, noise), floor)
+    # Both residuals must agree in sign; the smaller of the two is the evidence.
+    same_sign = np.sign(linear) == np.sign(hampel)
+    score = np.where(same_sign, np.minimum(np.abs(linear), np.abs(hampel)), 0.0) / scale
+    score = np.where(finite, score, 0.0)
+    strong = score > spike_threshold(count, false_alarm)
+    weak = score > float(norm.isf(SPIKE_FLANK_LEVEL / 2.0))
+    return _grow(strong, weak, np.sign(linear))
+
+
+def _grow(strong: np.ndarray, weak: np.ndarray, sign: np.ndarray) -> np.ndarray:
+    """Runs of ``weak | strong`` samples of one sign that hold at least one ``strong`` sample."""
+    out = np.zeros(strong.size, dtype=bool)
+    for direction in (-1.0, 1.0):
+        candidate = (weak | strong) & (sign == direction)
+        # Number the runs (1, 2, ...; 0 outside them) and keep those a strong sample is in.
+        run = np.cumsum(candidate & ~np.concatenate([[False], candidate[:-1]])) * candidate
+        hit = np.zeros(int(run.max()) + 1, dtype=bool)
+        hit[run[strong & candidate]] = True
+        hit[0] = False
+        out |= hit[run]
+    return out
 
 
 def find_stuck(
@@ -240,11 +329,15 @@ def find_stuck(
     second means a frozen logger, a saturated or disconnected channel, or a hold-last-value gap
     fill. (A bit in stick shows a *measured* speed near, but not exactly, zero.)
     """
-    same = np.zeros(values.size, dtype=bool)
-    same[1:] = values[1:] == values[:-1]
-    # A run of n equal steps covers n + 1 samples: mark the sample before each equal step too.
-    same[:-1] |= same[1:]
-    return _long_runs(same, int(np.ceil(min_duration_s * sample_rate_hz)))
+    if values.size == 0:
+        return np.zeros(0, dtype=bool)
+    # Label runs of identical consecutive values (NaN never equals itself, so it never runs);
+    # every sample of a run at least min_duration_s long is stuck. Runs are counted one by
+    # one: a slow staircase (a quantised depth) repeats each value briefly and is not stuck.
+    change = np.concatenate([[True], values[1:] != values[:-1]])
+    run = np.cumsum(change) - 1
+    lengths = np.bincount(run)
+    return lengths[run] >= int(np.ceil(min_duration_s * sample_rate_hz))
 
 
 def find_erratic(
@@ -317,12 +410,16 @@ def detect_glitches(
     sample_rate_hz: float,
     *,
     spike_window_s: float = 0.075,
-    spike_threshold: float = 6.0,
+    spike_false_alarm: float = SPIKE_FALSE_ALARM,
     stuck_duration_s: float = 0.5,
     erratic_factor: float = 7.0,
     erratic_duration_s: float = 0.5,
 ) -> dict[str, np.ndarray]:
     """Run the spike, stuck and erratic detectors on every channel except time.
+
+    ``spike_false_alarm`` is the chance that a record of clean channels has any spike flagged;
+    it is shared equally among the channels (the union bound again), so adding channels does
+    not make a clean record more likely to be flagged.
 
     Returns
     -------
@@ -330,13 +427,15 @@ def detect_glitches(
         ``{"spike:<column>": mask, "stuck:<column>": mask, "erratic:<column>": mask}``, one entry
         per detector and channel, including empty masks so reports can say "none found".
     """
+    channels = [name for name in frame.columns if name != "time_s"]
     masks: dict[str, np.ndarray] = {}
-    for name in frame.columns:
-        if name == "time_s":
-            continue
+    for name in channels:
         values = frame[name].to_numpy()
         masks[f"spike:{name}"] = find_spikes(
-            values, sample_rate_hz, window_s=spike_window_s, threshold=spike_threshold
+            values,
+            sample_rate_hz,
+            window_s=spike_window_s,
+            false_alarm=spike_false_alarm / len(channels),
         )
         masks[f"stuck:{name}"] = find_stuck(values, sample_rate_hz, stuck_duration_s)
         masks[f"erratic:{name}"] = find_erratic(

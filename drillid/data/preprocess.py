@@ -4,26 +4,24 @@ The bit-rock law relates torque on bit to bit speed (and, for hysteretic laws, a
 *while the bit slips*. During stick the torque is whatever the twisted string applies, and the
 measured speed is noise around zero, so those samples say nothing about the law. The functions
 here find the slip phases, estimate the acceleration the law needs, and build the phase-averaged
-"mean field data cycle" used to compare a model with measurements.
+"mean field data cycle" used to compare a model with measurements. Which samples a fit may use
+(:func:`drillid.data.prepared.slip_mask`) and the record as a fit sees it are
+:mod:`drillid.data.prepared`.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from typing import TYPE_CHECKING, Literal, NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
 from scipy.interpolate import make_smoothing_spline
-from scipy.ndimage import maximum_filter1d
 from scipy.signal import butter, savgol_filter, sosfiltfilt
 
 from drillid.data.checks import fill_gaps, sampling_rate
 from drillid.errors import DataError
-
-if TYPE_CHECKING:
-    from drillid.data.load import Measurements
 
 logger = logging.getLogger(__name__)
 
@@ -460,59 +458,6 @@ def mean_cycle(
         slip_fraction=slip_fraction,
     )
     return result
-
-
-def slip_mask(
-    measurements: Measurements,
-    *,
-    margin_s: float = 0.05,
-    threshold_rad_s: float | None = None,
-    min_duration_s: float = 0.1,
-    columns: tuple[str, ...] | None = ("bit_speed_rad_s", "torque_on_bit_Nm"),
-) -> np.ndarray:
-    """Samples a bit-rock law may be fitted to: valid, in slip, away from stick.
-
-    During stick the torque on bit is set by the string's twist, not by the bit-rock law, and the
-    measured speed is noise around zero; fitting the law there would bias it. Near a stick/slip
-    transition the speed is small and its sign uncertain, and the acceleration estimate smears
-    across the corner; so ``margin_s`` on each side of every stick phase is left out too. It
-    should be at least half the derivative window (0.05 s for the default 0.1 s
-    Savitzky-Golay window).
-
-    Parameters
-    ----------
-    measurements
-        Loaded record.
-    margin_s
-        Time excluded on each side of every stick phase.
-    threshold_rad_s, min_duration_s
-        Passed to :func:`segment_phases`.
-    columns
-        Channels the fit uses; samples flagged on any of them are excluded. The default (bit
-        speed and torque) lets a glitch on the top-speed channel, which the law never sees, keep
-        its sample. None means every channel (:attr:`Measurements.valid`).
-
-    Returns
-    -------
-    numpy.ndarray
-        Boolean mask, True where the sample may be used.
-    """
-    frame = measurements.frame
-    usable = measurements.valid if columns is None else measurements.valid_for(*columns)
-    speed = fill_gaps(
-        frame["bit_speed_rad_s"].to_numpy(), measurements.valid_for("bit_speed_rad_s")
-    )
-    phases = segment_phases(
-        speed,
-        threshold_rad_s,
-        sample_rate_hz=measurements.sample_rate_hz,
-        min_duration_s=min_duration_s,
-    )
-    margin = int(round(margin_s * measurements.sample_rate_hz))
-    near_stick = phases.stick
-    if margin > 0 and near_stick.any():
-        near_stick = maximum_filter1d(near_stick.astype(np.uint8), 2 * margin + 1) > 0
-    return usable & ~near_stick
 
 
 def savgol_window(window_s: float, sample_rate_hz: float, polyorder: int = 3) -> int:

@@ -1,20 +1,25 @@
-"""Unit registry for measurement channels.
+"""Unit registry for measurement channels, and numbers with units read from files.
 
 Every channel is converted to SI on load, so the rest of drillid never sees a unit string. Each
 physical quantity has its own small registry: a unit name is only meaningful together with the
 quantity it measures (``"m"`` is a length, never a time), which lets error messages list exactly
 the units that would have been accepted.
+
+:func:`file_number` checks one number of a description file (a string section's length, a law
+parameter in a parameter file), so that a value typed wrongly is reported with the file, the key,
+what was found and the number expected in its unit.
 """
 
 from __future__ import annotations
 
 import math
 import re
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
-from drillid.errors import DataError
+from drillid.errors import ConfigError, DataError
 
 #: Factor that converts one unit of each quantity to its SI unit (the first entry of each dict).
 UNITS: dict[str, dict[str, float]] = {
@@ -90,3 +95,64 @@ def to_si(values: npt.ArrayLike, quantity: str, unit: str) -> np.ndarray:
 def _check_quantity(quantity: str) -> None:
     if quantity not in UNITS:
         raise DataError(f"unknown quantity {quantity!r}; known quantities: {', '.join(UNITS)}")
+
+
+def _toml_text(value: Any) -> str:
+    """``value`` as it would be written in a TOML file, with what kind of TOML value it is."""
+    if isinstance(value, bool):
+        return f"{str(value).lower()} (a boolean)"
+    if isinstance(value, str):
+        return f'"{value}" (a string)'
+    if isinstance(value, list | tuple):
+        return f"{list(value)!r} (an array)"
+    if isinstance(value, dict):
+        return "a table"
+    if isinstance(value, float):
+        return f"{value!r} (a float)"
+    return repr(value)
+
+
+def file_number(value: Any, where: str, unit: str | None = None, *, integer: bool = False) -> Any:
+    """Check that a value read from a description file is a number, and return it.
+
+    TOML types its values, so a quoted ``"0.27"`` is a string, ``true`` a boolean (which Python
+    would quietly take as 1) and ``[1, 2]`` an array; each is refused rather than converted, with
+    a message that names the place, the value found and the number expected.
+
+    Parameters
+    ----------
+    value
+        The value as read (:func:`drillid.serialize.read_toml`).
+    where
+        File and key, for instance ``"paper.toml: [law.parameters.b0] value"``.
+    unit
+        Unit the number is expected in (``"1"`` for dimensionless); None to say nothing of it.
+    integer
+        Expect a whole number (an element count) rather than any number.
+
+    Returns
+    -------
+    float or int
+        ``float(value)``, or ``value`` itself when ``integer``.
+
+    Raises
+    ------
+    ConfigError
+        ``"<where> = <value> (<kind>); expected <a number in unit>"``.
+    """
+    # bool is a subclass of int in Python, so it has to be refused by name.
+    if integer:
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        expected = "a whole number (an integer, without a decimal point)"
+    else:
+        if isinstance(value, int | float) and not isinstance(value, bool):
+            return float(value)
+        if unit is None:
+            expected = "a number"
+        elif unit == "1":
+            expected = "a dimensionless number"
+        else:
+            expected = f"a number in {unit}"
+    hint = "; write it without quotes" if isinstance(value, str) else ""
+    raise ConfigError(f"{where} = {_toml_text(value)}; expected {expected}{hint}")

@@ -31,11 +31,11 @@ import pandas as pd
 
 from drillid.data.checks import fill_gaps
 from drillid.data.load import Measurements
+from drillid.data.prepared import PreparedData
 from drillid.data.preprocess import stick_threshold
 from drillid.diagnose.crossval import DEFAULT_FOLDS, MIN_GAP_S, block_folds, cross_validate
 from drillid.diagnose.fitting import WeightedLawProblem
 from drillid.errors import ConfigError, DataError
-from drillid.identify.lawfit import PreparedData
 from drillid.identify.policy import held_from_values
 from drillid.identify.preprocessing import prepare_smoothed
 from drillid.model.law import BitRockLaw
@@ -99,7 +99,7 @@ def compare_law(
         report the held-out RMSE. Data-derived constants of effects keep their values from
         ``values``.
     lowpass_hz, acceleration_window_s, margin_s, stick_threshold_rad_s
-        Data preparation (:func:`drillid.identify.lawfit.prepare_data`).
+        Data preparation (:func:`drillid.data.prepared.prepare_data`).
     fit_rate_hz
         Thinning of the samples used by the cross-validation fits (see
         :class:`drillid.diagnose.candidates.Diagnosis`); the predictions cover every sample.

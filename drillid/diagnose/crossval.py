@@ -59,6 +59,7 @@ __all__ = [
     "CVScore",
     "Fold",
     "block_folds",
+    "check_folds",
     "compare_scores",
     "correlation_time",
     "cross_validate",
@@ -74,6 +75,22 @@ IMPROVEMENT_THRESHOLD = 0.02
 MIN_GAP_S = 5.0
 #: Number of correlation times in the default gap.
 GAP_CORRELATION_TIMES = 3.0
+
+
+def check_folds(n_folds: object) -> int:
+    """``n_folds`` as an int if it is a usable number of cross-validation blocks.
+
+    Raises
+    ------
+    ConfigError
+        Unless ``n_folds`` is an integer of at least 2: each block is predicted by a fit on the
+        others, so one block leaves nothing to fit on (and none divides the record by zero).
+    """
+    if isinstance(n_folds, bool) or not isinstance(n_folds, int | np.integer) or n_folds < 2:
+        raise ConfigError(f"the cross-validation needs an integer number of blocks of at least "
+                          f"2 (n_folds, --folds), got {n_folds!r}; the default is "
+                          f"{DEFAULT_FOLDS}")
+    return int(n_folds)
 
 
 def required_folds(n_folds: int) -> int:
@@ -143,8 +160,7 @@ def block_folds(time: np.ndarray, n_folds: int = DEFAULT_FOLDS, gap_s: float = 0
         Time range split into blocks (the whole record, so blocks have equal durations even
         when stick phases remove samples unevenly).
     """
-    if isinstance(n_folds, bool) or not isinstance(n_folds, int) or n_folds < 2:
-        raise ConfigError(f"n_folds must be an integer >= 2, got {n_folds!r}")
+    n_folds = check_folds(n_folds)
     if not (math.isfinite(gap_s) and gap_s >= 0):
         raise ConfigError(f"gap_s must be a non-negative number of seconds, got {gap_s!r}")
     time = np.asarray(time, dtype=float)

@@ -26,8 +26,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from drillid.data.prepared import PreparedData
 from drillid.errors import DataError, FitError
-from drillid.identify.lawfit import PreparedData
 from drillid.identify.problem import WARM_START_OPTIONS, LawProblem, LawSamples
 from drillid.model.law import BitRockLaw
 
@@ -83,7 +83,7 @@ class WeightedLawProblem:
     law
         The law to fit.
     prepared
-        The record (:func:`drillid.identify.lawfit.prepare_data`); its ``used`` samples enter.
+        The record (:func:`drillid.data.prepared.prepare_data`); its ``used`` samples enter.
     fixed
         Parameters held fixed, by name (:func:`drillid.identify.policy.held_fixed`).
     scale_values

@@ -11,6 +11,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from drillid.model.effects import get_effect
+from drillid.model.law import LAWS
 
 logger = logging.getLogger(__name__)
 
@@ -28,9 +29,9 @@ def add_command(data: str, effects: list[str], verdict: str,
     """
     dynamic = get_effect(verdict).level == "dynamic"
     # Calibration fits the law: dynamic-level effects of the model are not among its effects.
-    own = [e for e in effects if e != "hysteresis" and get_effect(e).level == "law"]
+    law = "paper" if set(LAWS["paper"]) <= set(effects) else "base"
+    own = [e for e in effects if e not in LAWS[law] and get_effect(e).level == "law"]
     own += [] if dynamic else [verdict]
-    law = "paper" if "hysteresis" in effects else "base"
     command = f"drillid calibrate {data} --law {law}"
     if own:
         command += f" --effects {','.join(own)}"
@@ -64,13 +65,16 @@ def _number(value: Any, digits: int = 4) -> str:
 
 def compare_markdown(metrics: dict[str, Any], sentences: list[str], label: str,
                      figures: list[str], dynamic: dict[str, Any] | None = None) -> str:
+    # The first two rows are the parameter file's values as given; the cross-validated row is
+    # the same structure refitted on the other blocks: two different models, said so per row.
     lines = [f"# Model vs measurements: {label}", "",
-             "| metric | value |", "|---|---|",
-             f"| RMSE (slip samples) | {_number(metrics['rmse_Nm'])} N m |",
-             f"| normalised RMSE | {_number(metrics['nrmse'])} |",
-             f"| cross-validated RMSE ({metrics.get('cv_n_folds', '-')} blocks) | "
-             f"{_number(metrics['cv_rmse_Nm'])} N m |",
-             f"| samples judged | {metrics['n_used']} of {metrics['n_samples']} |", "",
+             "| model | metric | value |", "|---|---|---|",
+             f"| {label}, values as given | RMSE (slip samples) | "
+             f"{_number(metrics['rmse_Nm'])} N m |",
+             f"| {label}, values as given | normalised RMSE | {_number(metrics['nrmse'])} |",
+             f"| {label} refitted to the other blocks | cross-validated RMSE "
+             f"({metrics.get('cv_n_folds', '-')} blocks) | {_number(metrics['cv_rmse_Nm'])} N m |",
+             f"| | samples judged | {metrics['n_used']} of {metrics['n_samples']} |", "",
              "## Where it fails", ""]
     lines += [f"- {s}" for s in sentences]
     if dynamic is not None:

@@ -87,7 +87,7 @@ def residual_maps(comparison: LawComparison, psd: Any | None = None,
         The model's eta PSD (a :class:`~drillid.model.psd.PSDModel`), drawn next to the
         residual's; None to skip it.
     """
-    from drillid.identify.psdfit import welch_psd
+    from drillid.identify.spectrum import welch_psd
 
     predictions = comparison.predictions
     used = predictions["used"].to_numpy(dtype=bool)

@@ -22,7 +22,7 @@ fit hopeless, and each is tested on the usable slip samples the fit would see:
 :func:`check_fit_data` raises :class:`~drillid.errors.DataError` for the hopeless cases and
 returns the milder findings as warning strings; :func:`assess_fit_data` gives the measured
 values behind them. Thresholds were calibrated on twins from
-:func:`drillid.identify.lawfit.synthetic_record` (paper law, with and without stick, 60-600 s,
+:func:`drillid.synth.law_record` (paper law, with and without stick, 60-600 s,
 seeds 0-2) and on the real UFRJ lab-rig record; the measured values are quoted where each
 threshold is defined.
 """

@@ -8,8 +8,9 @@ torque) and the measured speed is sensor noise around zero, so stick samples car
 information about the law and would bias it towards the string's static torque. They are
 excluded, together with ``margin_s`` on each side of every stick phase (the acceleration
 estimate smears across the corner) and any sample with a non-positive speed (Eq. 11 is defined
-for w > 0). Samples flagged by the loader on a channel the law uses are excluded too. See
-:func:`drillid.data.slip_mask`.
+for w > 0). Samples flagged by the loader on a channel the law uses are excluded too. The
+record is prepared so by :mod:`drillid.data.prepared` (:func:`~drillid.data.prepared.slip_mask`,
+:func:`~drillid.data.prepared.prepare_data`).
 
 Targets: ``"slip"`` fits every remaining sample; ``"mean_cycle"`` fits the slip part of the
 phase-averaged cycle (:func:`drillid.data.mean_cycle`), the paper's "mean field data cycle".
@@ -27,7 +28,8 @@ magnitudes; the speed smoothing is chosen from the record
 by the mean squared torque; ``0 < b4 < b5`` is a constraint ``b5 - b4 >= 1e-3``. The Hessian
 is Gauss-Newton by default, with one retry with the exact Hessian when it does not converge.
 Several deterministic starts (the data-driven :meth:`LawFit.guess` and log-normal
-perturbations of it with a fixed seed) are solved; the lowest objective wins.
+perturbations of it with a fixed seed, :mod:`drillid.identify.start`) are solved; the lowest
+objective wins.
 
 ``b1`` (steepness of the Coulomb term at zero speed) changes the torque only for
 ``|w| < ~3 / b1``: for the paper's ``b1 = 938`` that is below 0.003 rad/s, deep inside the stick
@@ -45,26 +47,16 @@ import logging
 import math
 import time as timer
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 
-from drillid.data.checks import fill_gaps, sampling_rate
 from drillid.data.load import Measurements
-from drillid.data.preprocess import (
-    bit_acceleration,
-    lowpass,
-    mean_cycle,
-    savgol_window,
-    segment_cycles,
-    segment_phases,
-    slip_mask,
-    smooth_within_slip,
-)
+from drillid.data.prepared import PreparedData, prepare_data
+from drillid.data.preprocess import mean_cycle, segment_cycles, segment_phases
 from drillid.errors import ConfigError, DataError, FitError
+from drillid.identify.adequacy import check_fit_data
 from drillid.identify.policy import (
     CONDITION_LIMIT,
     CORRELATION_LIMIT,
@@ -72,7 +64,9 @@ from drillid.identify.policy import (
     held_fixed,
     on_bound_report,
 )
-from drillid.identify.problem import EXPONENT_GAP, LawProblem, LawSamples
+from drillid.identify.preprocessing import prepare_smoothed
+from drillid.identify.problem import LawProblem, LawSamples
+from drillid.identify.start import least_squares_b0, perturbed_starts, starting_values
 from drillid.identify.uncertainty import (
     CovarianceEstimate,
     bootstrap_covariance,
@@ -83,270 +77,10 @@ from drillid.model.law import LAWS, BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["LawFit", "PreparedData", "prepare_data", "synthetic_record"]
+__all__ = ["LawFit"]
 
 TIME, SPEED, TORQUE = "time_s", "bit_speed_rad_s", "torque_on_bit_Nm"
 ACCELERATION = "bit_acceleration_rad_s2"
-REQUIRED = (TIME, SPEED, TORQUE)
-#: Longest time left out on each side of every stick phase [s]. Field records are often
-#: smoothed by a window of 0.1-0.2 s, which leaks the stick torque and the stick's zero speed
-#: into the slip samples next to it (on a twin with a 5-sample moving average at 50 Hz the
-#: fitted curve is 1.10 % off the truth with 0.05 s, 0.64 % with 0.15 s: the command is in
-#: docs/calibration.md, "What is left out, and why").
-STICK_MARGIN_S = 0.15
-#: The default margin is also at most this fraction of the median slip duration (a lab rig
-#: slips for about 0.3 s: 0.15 s on each side would leave almost nothing), and at least
-#: MIN_STICK_MARGIN_S.
-MARGIN_SLIP_FRACTION = 0.15
-MIN_STICK_MARGIN_S = 0.05
-
-
-def default_margin(speed: np.ndarray, sample_rate_hz: float,
-                   stick_threshold_rad_s: float | None = None) -> float:
-    """The default stick margin of a record [s] (see :data:`STICK_MARGIN_S`)."""
-    phases = segment_phases(speed, stick_threshold_rad_s, sample_rate_hz=sample_rate_hz)
-    table = phases.table
-    slips = table[(table["kind"] == "slip") & table["complete"]] if len(table) else table
-    if not len(slips):
-        return STICK_MARGIN_S
-    median = float(np.median(slips["duration_s"]))
-    return float(min(STICK_MARGIN_S, max(MIN_STICK_MARGIN_S, MARGIN_SLIP_FRACTION * median)))
-
-
-# ---------------------------------------------------------------------------------- data
-@dataclass
-class PreparedData:
-    """The record as the fit sees it (after filtering and derivative estimation).
-
-    Attributes
-    ----------
-    time, speed, acceleration, torque
-        Full-record arrays (masked samples filled by interpolation, for plotting only).
-    channels
-        Extra channels the law needs, by canonical name.
-    used
-        Mask of the samples the law may be fitted to.
-    reasons
-        Counts of excluded samples by reason (a sample may have several).
-    sample_rate_hz
-        Uniform sample rate.
-    stick
-        Mask of the stick phases.
-    threshold_rad_s
-        Stick threshold.
-    valid
-        Samples not flagged by the loader on the channels the law uses.
-    margin_s
-        Time left out on each side of every stick phase.
-    acceleration_given
-        The acceleration is the record's own ``bit_acceleration_rad_s2`` column (no
-        smoothing of ours replaces it).
-    """
-
-    time: np.ndarray
-    speed: np.ndarray
-    acceleration: np.ndarray
-    torque: np.ndarray
-    channels: dict[str, np.ndarray]
-    used: np.ndarray
-    reasons: dict[str, int]
-    sample_rate_hz: float
-    stick: np.ndarray
-    threshold_rad_s: float
-    valid: np.ndarray | None = None
-    margin_s: float = math.nan
-    acceleration_given: bool = False
-
-    @property
-    def frame(self) -> pd.DataFrame:
-        return pd.DataFrame({TIME: self.time, SPEED: self.speed, ACCELERATION: self.acceleration,
-                             TORQUE: self.torque, **self.channels})
-
-
-def _as_measurements(data: Measurements | pd.DataFrame, needed: Sequence[str]) -> Measurements:
-    if isinstance(data, Measurements):
-        frame = data.frame
-    elif isinstance(data, pd.DataFrame):
-        frame = data
-    else:
-        raise DataError(
-            f"expected drillid.data.Measurements or a pandas DataFrame, got {type(data).__name__};"
-            " load files with drillid.data.load_measurements"
-        )
-    missing = [c for c in needed if c not in frame.columns]
-    if missing:
-        raise DataError(
-            f"the data lacks column(s) {', '.join(missing)} that the fit needs (it has: "
-            f"{', '.join(map(str, frame.columns))}); map them when loading, e.g. "
-            "--columns 'time=T,bit_speed=W:rpm,torque_on_bit=TOB:N m,wob=WOB:N'"
-        )
-    if isinstance(data, Measurements):
-        return data
-    frame = frame.reset_index(drop=True)
-    time = frame[TIME].to_numpy(dtype=float)
-    if time.size < 10 or not np.all(np.isfinite(time)):
-        raise DataError("time_s must be finite with at least 10 samples")
-    rate, regular = sampling_rate(time)
-    if not regular:
-        raise DataError(
-            "the frame is not uniformly sampled; load it with "
-            "load_measurements(..., resample_hz=...) first"
-        )
-    flags = pd.DataFrame(
-        {f"nan:{c}": ~np.isfinite(frame[c].to_numpy(dtype=float)) for c in frame.columns
-         if c != TIME},
-        index=frame.index,
-    )
-    valid = ~flags.any(axis=1).to_numpy()
-    return Measurements(frame=frame.astype(float), valid=valid, flags=flags,
-                        source=Path("<DataFrame>"), sha256="", sample_rate_hz=float(rate))
-
-
-def prepare_data(
-    data: Measurements | pd.DataFrame,
-    channels: Sequence[str] = (),
-    *,
-    lowpass_hz: float | None = None,
-    acceleration_window_s: float = 0.1,
-    margin_s: float | None = None,
-    stick_threshold_rad_s: float | None = None,
-    mask: np.ndarray | None = None,
-    speed_window_s: float | None = None,
-) -> PreparedData:
-    """Filter, differentiate and mask a record for a law fit.
-
-    Parameters
-    ----------
-    data
-        Loaded measurements or a frame with canonical columns.
-    channels
-        Canonical columns the law's effects need (``law.channels``).
-    lowpass_hz
-        Zero-phase low-pass of speed, torque and channels before anything else (the UFRJ
-        authors use 10 Hz); None to use the data as given.
-    acceleration_window_s
-        Savitzky-Golay window of the acceleration estimate (used when the data has no
-        ``bit_acceleration_rad_s2`` column).
-    margin_s, stick_threshold_rad_s
-        Passed to :func:`drillid.data.slip_mask`; ``margin_s=None`` (default) is
-        :func:`default_margin`: 0.15 s, or 15 % of the median slip phase when that is shorter
-        (at least 0.05 s).
-    mask
-        Extra user mask (True = may be used), same length as the record.
-    speed_window_s
-        Savitzky-Golay window (cubic) that smooths the bit speed *and* gives its derivative, the
-        acceleration (one filter for both, so they stay consistent), applied to each slip phase
-        on its own (:func:`smooth_within_slip`). None: speed as given,
-        acceleration over ``acceleration_window_s``. The torque is never smoothed here: it is
-        the fit's target, and white noise on it does not bias a least-squares fit.
-        :func:`drillid.identify.preprocessing.select_smoothing` chooses it from the data.
-    """
-    measurements = _as_measurements(data, [*REQUIRED, *channels])
-    frame = measurements.frame
-    n = len(frame)
-    rate = measurements.sample_rate_hz
-    columns = (SPEED, TORQUE, *channels)
-    valid_fit = measurements.valid_for(*columns)
-    time = frame[TIME].to_numpy(dtype=float)
-    signals = {c: fill_gaps(frame[c].to_numpy(dtype=float), measurements.valid_for(c))
-               for c in columns}
-    if lowpass_hz is not None:
-        signals = {c: lowpass(v, rate, lowpass_hz) for c, v in signals.items()}
-    if margin_s is None:
-        # From the speed before any smoothing of ours, so that every candidate smoothing of
-        # one record leaves out the same samples.
-        margin_s = default_margin(signals[SPEED], rate, stick_threshold_rad_s)
-    # Phases and the sign of the speed come from the speed before any smoothing of ours: the
-    # stick phases are what the smoothing must not cross, and every smoothing of one record
-    # then sees the same phases.
-    phases = segment_phases(signals[SPEED], stick_threshold_rad_s, sample_rate_hz=rate)
-    positive = signals[SPEED] > 0.0
-    smoothed_acceleration = None
-    if speed_window_s is not None:
-        window = savgol_window(speed_window_s, rate)
-        if window > n:
-            raise DataError(f"the speed smoothing window ({window} samples) is longer than the "
-                            f"record ({n} samples); give a shorter smoothing")
-        signals[SPEED], smoothed_acceleration = smooth_within_slip(signals[SPEED], phases.stick,
-                                                                   window, rate)
-        positive &= signals[SPEED] > 0.0
-    if ACCELERATION in frame.columns:
-        acceleration = fill_gaps(frame[ACCELERATION].to_numpy(dtype=float),
-                                 np.isfinite(frame[ACCELERATION].to_numpy(dtype=float)))
-    elif smoothed_acceleration is not None:
-        acceleration = smoothed_acceleration
-    else:
-        acceleration = bit_acceleration(time, signals[SPEED], window_s=acceleration_window_s)
-    slip = slip_mask(measurements, margin_s=margin_s, threshold_rad_s=stick_threshold_rad_s,
-                     columns=columns)
-    used = slip & positive
-    if mask is not None:
-        mask = np.asarray(mask, dtype=bool)
-        if mask.shape != (n,):
-            raise DataError(f"mask has shape {mask.shape}; the record has {n} samples")
-        used &= mask
-    reasons = {
-        "flagged": int((~valid_fit).sum()),
-        "stick_or_near_stick": int((valid_fit & ~slip).sum()),
-        "non_positive_speed": int((~positive).sum()),
-        "user_mask": 0 if mask is None else int((~mask).sum()),
-    }
-    return PreparedData(
-        time=time, speed=signals[SPEED], acceleration=np.asarray(acceleration, dtype=float),
-        torque=signals[TORQUE], channels={c: signals[c] for c in channels}, used=used,
-        reasons=reasons, sample_rate_hz=rate, stick=phases.stick,
-        threshold_rad_s=phases.threshold_rad_s, valid=valid_fit, margin_s=float(margin_s),
-        acceleration_given=ACCELERATION in frame.columns,
-    )
-
-
-# ---------------------------------------------------------------------------------- fit
-def least_squares_b0(law: BitRockLaw, prepared: PreparedData,
-                     values: Mapping[str, float]) -> float:
-    """The ``b0`` that fits the usable torque best with every other parameter at ``values``.
-
-    The law is linear in ``b0``, so this is a closed-form least-squares scale; it follows the
-    record's torque level whether that is 3 N m (lab rig) or 10 kN m (field). Clipped to the
-    bounds; the default when the law's shape vanishes on the samples.
-    """
-    used = prepared.used
-    unit = law.evaluate(prepared.speed[used], prepared.acceleration[used],
-                        {**values, "b0": -1.0}, prepared.time[used],
-                        {c: v[used] for c, v in prepared.channels.items()})
-    denominator = float(np.dot(unit, unit))
-    if denominator <= 0 or not math.isfinite(denominator):
-        return law.parameters["b0"].default
-    b0 = -float(np.dot(unit, prepared.torque[used])) / denominator
-    lower, upper = law.parameters["b0"].lower, law.parameters["b0"].upper
-    return float(np.clip(b0, lower, upper))
-
-
-def starting_values(law: BitRockLaw, prepared: PreparedData,
-                    fixed: Mapping[str, float] | None = None,
-                    base: Mapping[str, float] | None = None) -> dict[str, float]:
-    """Starting values of a law fit: defaults, effect guesses, ``base``, then ``fixed``.
-
-    Without ``base`` two parameters are guessed from the data: ``beta2 = 3 / median |a|`` (so
-    the switch ``tanh(beta2 a)`` acts over the record's accelerations) and ``b0`` by
-    :func:`least_squares_b0`. ``base`` (e.g. a fitted parent model) replaces the defaults and
-    nothing is re-guessed. Effects supply their own guesses (:meth:`Effect.guess`).
-    """
-    used = prepared.used
-    values = law.parameters.defaults()
-    for effect in law.effects:
-        for name, value in effect.guess(prepared.frame[used]).items():
-            values[effect.parameter_prefix() + name] = float(value)
-    if base is None and "beta2" in values:
-        typical = float(np.median(np.abs(prepared.acceleration[used])))
-        if typical > 0:
-            parameter = law.parameters["beta2"]
-            values["beta2"] = float(np.clip(3.0 / typical, parameter.lower, parameter.upper))
-    if base is not None:
-        values.update({k: float(v) for k, v in base.items() if k in values})
-    values.update({k: float(v) for k, v in (fixed or {}).items()})
-    if base is None:
-        values["b0"] = least_squares_b0(law, prepared, values)
-    return values
 
 
 class LawFit:
@@ -376,7 +110,7 @@ class LawFit:
     n_bootstrap
         Bootstrap replicates.
     lowpass_hz, acceleration_window_s, margin_s, stick_threshold_rad_s
-        Data preparation, see :func:`prepare_data`.
+        Data preparation, see :func:`drillid.data.prepared.prepare_data`.
     n_phase
         Phase bins of the mean cycle.
     max_iter, tol
@@ -542,7 +276,8 @@ class LawFit:
 
     # ------------------------------------------------------------------ guess
     def guess(self, data: Measurements | pd.DataFrame | PreparedData) -> dict[str, float]:
-        """Data-driven starting values (:func:`starting_values` with this fit's ``fixed``)."""
+        """Data-driven starting values (:func:`drillid.identify.start.starting_values` with
+        this fit's ``fixed``)."""
         law = self._law()
         prepared = data if isinstance(data, PreparedData) else self._prepare(law, data)
         used = prepared.used
@@ -556,8 +291,6 @@ class LawFit:
 
     def _prepare(self, law: BitRockLaw, data, mask=None) -> PreparedData:
         """The record prepared as the fit sees it (the fitted smoothing when fitted)."""
-        from drillid.identify.preprocessing import prepare_smoothed
-
         smoothing = self.smoothing
         if hasattr(self, "smoothing_") and self.smoothing_.window_s is not None:
             smoothing = self.smoothing_.window_s
@@ -636,9 +369,6 @@ class LawFit:
         mask
             Extra samples to leave out (False) on top of the stick/flag mask.
         """
-        from drillid.identify.adequacy import check_fit_data
-        from drillid.identify.preprocessing import prepare_smoothed
-
         started = timer.perf_counter()
         law = self._law()
         _, bounds = self._settings(law)
@@ -842,27 +572,8 @@ class LawFit:
             raise ConfigError(f"starts must be at least 1, got {self.starts}")
         first = self.guess(prepared)
         first = {n: float(np.clip(v, *bounds[n])) for n, v in first.items()}
-        starts = [first]
-        rng = np.random.default_rng(self.seed)
-        for _ in range(self.starts - 1):
-            values = dict(first)
-            for name in names:
-                if name in fixed or name == "b0":
-                    continue
-                lower, upper = bounds[name]
-                value = values[name]
-                if value > 0:
-                    value *= float(np.exp(rng.normal(0.0, 0.5)))
-                else:
-                    value += float(rng.normal(0.0, 0.1 * max(abs(value), 1.0)))
-                values[name] = float(np.clip(value, lower, upper))
-            if "b4" in values and "b5" in values and values["b4"] >= values["b5"] - EXPONENT_GAP:
-                values["b4"], values["b5"] = sorted((values["b4"], values["b5"]))
-                values["b5"] = max(values["b5"], values["b4"] + 0.1)
-            if "b0" not in fixed:
-                values["b0"] = least_squares_b0(law, prepared, values)
-            starts.append(values)
-        return starts
+        return [first, *perturbed_starts(law, prepared, first, fixed, bounds, self.starts - 1,
+                                         self.seed)]
 
     def _covariance(self, problem: LawProblem, arrays: dict[str, Any], jacobian: np.ndarray,
                     residual: np.ndarray, z_hat: np.ndarray) -> CovarianceEstimate:
@@ -1004,99 +715,3 @@ class LawFit:
             "ipopt_seconds": self.ipopt_seconds_,
             "nlp_evaluation_seconds": self.evaluation_seconds_,
         }
-
-
-# ---------------------------------------------------------------------------------- twins
-def synthetic_record(
-    law: BitRockLaw,
-    values: Mapping[str, float],
-    *,
-    duration: float = 600.0,
-    sample_rate_hz: float = 50.0,
-    seed: int = 0,
-    eta_psd: Any | None = None,
-    noise_fraction: float = 0.005,
-    torque_noise_Nm: float | None = None,
-    speed_noise_rad_s: float = 0.02,
-    smoothing_samples: int = 5,
-    peak_speed_range: tuple[float, float] = (8.0, 30.0),
-    slip_range_s: tuple[float, float] = (3.0, 7.0),
-    stick_range_s: tuple[float, float] = (1.0, 3.0),
-    stick_torque_factor: float = 1.0,
-    stick: bool = True,
-    speed_floor_rad_s: float = 2.0,
-) -> pd.DataFrame:
-    """A stick-slip-like record made from known law parameters (twin experiments).
-
-    The bit speed is prescribed cycle by cycle: a stick phase (speed exactly zero) and a slip
-    pulse ``W sin(pi u)`` with ``u = s^0.6`` (``s`` the normalised slip time; the exponent makes
-    the bit accelerate faster than it decelerates, as measured), peak ``W`` and durations drawn
-    per cycle from the given ranges. With ``stick=False`` the speed never stops: it oscillates
-    between ``speed_floor_rad_s`` and the peak (torsional oscillation without stick).
-
-    The torque in slip is the law times ``1 + eta`` (eta from ``GaussianProcess(eta_psd)``,
-    default :class:`~drillid.model.psd.PaperPSD`), plus white sensor noise of
-    ``noise_fraction`` times the RMS torque (or ``torque_noise_Nm`` when given); in stick it is
-    a ramp set by the string (from the
-    last slip torque to ``stick_torque_factor`` times the break-away torque), which the law does
-    not describe. Speed gets white noise of ``speed_noise_rad_s``. Both are then smoothed by a
-    centred moving average of ``smoothing_samples`` samples (the window smoothing of field
-    data). The columns are canonical; the acceleration is not given (the fit estimates it).
-    """
-    from drillid.model.gaussian import GaussianProcess
-    from drillid.model.psd import PaperPSD
-
-    rng = np.random.default_rng(seed)
-    dt = 1.0 / sample_rate_hz
-    n = int(round(duration * sample_rate_hz)) + 1
-    time = np.arange(n) * dt
-    speed = np.zeros(n)
-    acceleration = np.zeros(n)
-    in_stick = np.zeros(n, dtype=bool)
-    cursor = 0.0
-    while cursor < duration:
-        stick_s = float(rng.uniform(*stick_range_s)) if stick else 0.0
-        slip_s = float(rng.uniform(*slip_range_s))
-        peak = float(rng.uniform(*peak_speed_range))
-        floor = 0.0 if stick else speed_floor_rad_s
-        stick_part = (time >= cursor) & (time < cursor + stick_s)
-        in_stick |= stick_part
-        start = cursor + stick_s
-        part = (time >= start) & (time < start + slip_s)
-        s = (time[part] - start) / slip_s
-        u = s**0.6
-        speed[part] = floor + (peak - floor) * np.sin(np.pi * u)
-        with np.errstate(divide="ignore"):
-            du_ds = np.where(s > 0, 0.6 * s ** (-0.4), 0.0)
-        acceleration[part] = (peak - floor) * np.pi * np.cos(np.pi * u) * du_ds / slip_s
-        cursor = start + slip_s
-    psd = eta_psd if eta_psd is not None else PaperPSD()
-    eta = GaussianProcess(psd, dt=dt, duration=duration).sample(
-        np.random.SeedSequence([seed, 1]))[:n]
-    law_torque = law.evaluate(speed, acceleration, values, time, None)
-    torque = law_torque * (1.0 + eta)
-    if stick:
-        break_away = float(-values.get("b0", law.parameters["b0"].default))
-        starts = np.flatnonzero(np.diff(in_stick.astype(int)) == 1) + 1
-        if in_stick[0]:
-            starts = np.concatenate([[0], starts])
-        for first in starts:
-            last = first
-            while last < n and in_stick[last]:
-                last += 1
-            begin = torque[first - 1] if first > 0 else break_away
-            torque[first:last] = np.linspace(begin, stick_torque_factor * break_away * 1.3,
-                                             last - first)
-    # Noise relative to the slip torque, so that the stick torque does not change it.
-    scale = float(np.sqrt(np.mean(law_torque[~in_stick] ** 2)))
-    sigma = noise_fraction * scale if torque_noise_Nm is None else float(torque_noise_Nm)
-    torque = torque + rng.normal(0.0, sigma, n)
-    speed_measured = speed + rng.normal(0.0, speed_noise_rad_s, n)
-    if smoothing_samples > 1:
-        kernel = np.ones(smoothing_samples) / smoothing_samples
-        torque = np.convolve(torque, kernel, mode="same")
-        speed_measured = np.convolve(speed_measured, kernel, mode="same")
-    frame = pd.DataFrame({TIME: time, SPEED: speed_measured, TORQUE: torque})
-    frame.attrs.update(true_speed=speed, true_acceleration=acceleration, eta=eta,
-                       stick=in_stick, law_torque=law_torque)
-    return frame

@@ -33,17 +33,18 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
 from drillid.data.load import Measurements
-from drillid.data.preprocess import savgol_window, smooth_within_slip, white_noise_std
+from drillid.data.prepared import PreparedData, prepare_data, with_smoothing
+from drillid.data.preprocess import savgol_window, white_noise_std
 from drillid.errors import ConfigError, DataError, FitError
-from drillid.identify.lawfit import PreparedData, prepare_data, starting_values
 from drillid.identify.problem import LawProblem, LawSamples
+from drillid.identify.start import starting_values
 from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
@@ -57,7 +58,6 @@ __all__ = [
     "prepare_smoothed",
     "select_smoothing",
     "speed_noise",
-    "with_smoothing",
 ]
 
 #: Candidate Savitzky-Golay windows [s].
@@ -210,7 +210,7 @@ def _select(
     fixed
         Parameters held fixed (:func:`drillid.identify.policy.held_fixed`).
     lowpass_hz, margin_s, stick_threshold_rad_s, mask
-        As in :func:`drillid.identify.lawfit.prepare_data`.
+        As in :func:`drillid.data.prepared.prepare_data`.
     candidates
         Candidate windows [s]; None for :data:`CANDIDATE_WINDOWS_S`.
     samples
@@ -255,23 +255,6 @@ def _select(
     choice = Smoothing("auto", best["window_s"], int(best["window_samples"]), table, noise,
                        period)
     return choice, smoothed[best["window_s"]]
-
-
-def with_smoothing(raw: PreparedData, window_s: float) -> PreparedData:
-    """``raw`` (prepared without smoothing) with the speed and acceleration smoothed over
-    ``window_s``: what :func:`drillid.identify.lawfit.prepare_data` gives with
-    ``speed_window_s=window_s``, without preparing the record again (the stick phases, the
-    margin and the masks do not depend on the window). A measured acceleration column stays.
-    """
-    rate = raw.sample_rate_hz
-    speed, acceleration = smooth_within_slip(raw.speed, raw.stick,
-                                             savgol_window(window_s, rate), rate)
-    if raw.acceleration_given:
-        acceleration = raw.acceleration
-    positive = (raw.speed > 0.0) & (speed > 0.0)
-    reasons = {**raw.reasons, "non_positive_speed": int((~positive).sum())}
-    return replace(raw, speed=speed, acceleration=acceleration, used=raw.used & positive,
-                   reasons=reasons)
 
 
 def _candidate_rmse(law: BitRockLaw, fixed: Mapping[str, float], prepared: PreparedData,
@@ -335,20 +318,3 @@ def prepare_smoothed(
     prepared = with_smoothing(raw, window_s)
     return prepared, Smoothing("given", window_s, savgol_window(window_s, raw.sample_rate_hz),
                                speed_noise_rad_s=noise, period_s=period)
-    if smoothing == "auto":
-        choice, prepared = _select(data, law, fixed, raw=raw, **kwargs)
-        return prepared, choice
-    else:
-        try:
-            window_s = float(smoothing)
-        except (TypeError, ValueError):
-            raise ConfigError(f"smoothing must be 'auto', 'none' or a window in seconds, got "
-                              f"{smoothing!r}") from None
-        choice = Smoothing("given", window_s, None)
-    prepared = prepare_data(data, law.channels, speed_window_s=choice.window_s, **kwargs)
-    if choice.mode == "given":
-        choice.window_samples = savgol_window(choice.window_s, prepared.sample_rate_hz)
-        raw = prepare_data(data, law.channels, **kwargs)
-        choice.speed_noise_rad_s = speed_noise(raw.speed, raw.used)
-        choice.period_s = dominant_period(raw.speed, raw.sample_rate_hz)
-    return prepared, choice

@@ -146,7 +146,7 @@ class LawSamples:
             bad = int(np.count_nonzero(~np.isfinite(np.asarray(values, dtype=float))))
             if bad:
                 raise DataError(f"{bad} fit sample(s) have a non-finite {name}; mask or fill "
-                                "them before fitting (drillid.identify.lawfit.prepare_data "
+                                "them before fitting (drillid.data.prepare_data "
                                 "does)")
 
     @property

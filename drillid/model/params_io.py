@@ -42,9 +42,10 @@ from pathlib import Path
 from typing import Any
 
 from drillid import __version__
+from drillid.data.units import file_number
 from drillid.errors import ConfigError
 from drillid.model.law import BitRockLaw
-from drillid.model.psd import PSDModel, psd_from_dict
+from drillid.model.psd import PSDModel, get_psd_model, psd_from_dict
 from drillid.model.string import StringDescription
 from drillid.serialize import read_toml, write_toml
 
@@ -97,19 +98,37 @@ class ModelParameters:
     # ------------------------------------------------------------------ reading
     @classmethod
     def read(cls, path: str | Path) -> ModelParameters:
+        """Read a parameter file (the format of ``calibration/paper.toml``).
+
+        Raises
+        ------
+        ConfigError
+            Naming the file, the table and key, the value found and what was expected: for a
+            file of another kind, missing or unknown parameters, a unit other than drillid's,
+            a value that is not a number in its unit, or one outside its bounds.
+        """
         path = Path(path)
         document = read_toml(path, "parameter file")
         header = document.get("drillid", {})
-        if header.get("kind") != KIND:
+        if not isinstance(header, dict) or header.get("kind") != KIND:
             raise ConfigError(
                 f"{path} is not a drillid parameter file (its [drillid] table must say "
                 f"kind = {KIND!r}); write one with `drillid calibrate` or copy "
                 "calibration/paper.toml"
             )
         law_table = document.get("law")
-        if not isinstance(law_table, dict) or "parameters" not in law_table:
+        if not isinstance(law_table, dict) or not isinstance(law_table.get("parameters"), dict):
             raise ConfigError(f"{path}: missing [law] table with [law.parameters.*] entries")
-        law = BitRockLaw(tuple(law_table.get("effects", [])))
+        effects = law_table.get("effects", [])
+        if not isinstance(effects, list) or not all(isinstance(e, str) for e in effects):
+            raise ConfigError(
+                f"{path}: [law] effects = {effects!r}; expected an array of effect names, "
+                'such as ["hysteresis"]'
+            )
+        try:
+            law = BitRockLaw(tuple(effects))
+        except ConfigError as error:
+            raise ConfigError(f"{path}: [law] effects: {error}") from error
         values, errors, sources = {}, {}, {}
         for name, entry in law_table["parameters"].items():
             if not isinstance(entry, dict) or "value" not in entry:
@@ -125,23 +144,23 @@ class ModelParameters:
                     f"{path}: parameter {name!r} is given in {entry['unit']!r} but drillid "
                     f"expects {expected_unit!r}; convert the value"
                 )
-            values[name] = float(entry["value"])
-            errors[name] = float(entry.get("std_error", math.nan))
+            where = f"{path}: [law.parameters.{name}]"
+            values[name] = file_number(entry["value"], f"{where} value", expected_unit)
+            errors[name] = file_number(
+                entry.get("std_error", math.nan), f"{where} std_error", expected_unit
+            )
             sources[name] = str(entry.get("source", ""))
         missing = [n for n in law.parameters.names if n not in values]
         if missing:
             raise ConfigError(f"{path}: missing value(s) for {', '.join(missing)}")
-        psd = None
-        if "psd" in document:
-            table = document["psd"]
-            psd = psd_from_dict({
-                "model": table.get("model", "paper"),
-                "parameters": {k: v["value"] if isinstance(v, dict) else v
-                               for k, v in table.get("parameters", {}).items()},
-            })
+        try:
+            values = law.parameters.resolve(values)
+        except ConfigError as error:
+            raise ConfigError(f"{path}: [law.parameters]: {error}") from error
+        psd = _read_psd(document["psd"], path) if "psd" in document else None
         return cls(law=law, values=values, std_errors=errors, psd=psd, sources=sources,
                    metadata=dict(document.get("source", {})),
-                   string=dict(document.get("string", {})), path=path)
+                   string=_read_string_table(document.get("string", {}), path), path=path)
 
     # ------------------------------------------------------------------ writing
     def to_document(self) -> dict[str, Any]:
@@ -190,3 +209,58 @@ class ModelParameters:
         return ModelParameters(self.law, {**self.values, **values}, dict(self.std_errors),
                                self.psd, dict(self.sources), dict(self.metadata),
                                dict(self.string), self.path)
+
+
+def _read_psd(table: Any, path: Path) -> PSDModel:
+    """The ``[psd]`` table: a model name and its parameters, each a number or ``{value = ...}``."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: psd = {table!r} must be a table, [psd]")
+    name = table.get("model", "paper")
+    try:
+        model = get_psd_model(name)
+    except ConfigError as error:
+        raise ConfigError(f"{path}: [psd] model: {error}") from error
+    raw = table.get("parameters", {})
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{path}: [psd] parameters = {raw!r} must be a table, [psd.parameters]")
+    values = {}
+    for key, entry in raw.items():
+        unit = model.PARAMETERS[key].unit if key in model.PARAMETERS else None
+        if isinstance(entry, dict):
+            if "value" not in entry:
+                raise ConfigError(f"{path}: [psd.parameters.{key}] needs a `value`")
+            if unit is not None and "unit" in entry and entry["unit"] != unit:
+                raise ConfigError(
+                    f"{path}: PSD parameter {key!r} is given in {entry['unit']!r} but drillid "
+                    f"expects {unit!r}; convert the value"
+                )
+            values[key] = file_number(entry["value"], f"{path}: [psd.parameters.{key}] value", unit)
+        else:
+            values[key] = file_number(entry, f"{path}: [psd.parameters] {key}", unit)
+    try:
+        return psd_from_dict({"model": name, "parameters": values})
+    except ConfigError as error:
+        raise ConfigError(f"{path}: [psd]: {error}") from error
+
+
+def _read_string_table(table: Any, path: Path) -> dict[str, Any]:
+    """The optional ``[string]`` table, its numbers checked (they set the string's damping)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{path}: string = {table!r} must be a table, [string]")
+    ratios = table.get("damping_ratios", [])
+    if not isinstance(ratios, list):
+        raise ConfigError(
+            f"{path}: [string] damping_ratios = {ratios!r}; expected an array of dimensionless "
+            "numbers, one per mode from the first"
+        )
+    checked = dict(table)
+    if "damping_ratios" in table:
+        checked["damping_ratios"] = [
+            file_number(ratio, f"{path}: [string] damping_ratios[{index}]", "1")
+            for index, ratio in enumerate(ratios)
+        ]
+    if "damping_ratio_rest" in table:
+        checked["damping_ratio_rest"] = file_number(
+            table["damping_ratio_rest"], f"{path}: [string] damping_ratio_rest", "1"
+        )
+    return checked

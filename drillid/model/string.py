@@ -20,8 +20,19 @@ from pathlib import Path
 import numpy as np
 import scipy.linalg
 
+from drillid.data.units import file_number
 from drillid.errors import ConfigError
 from drillid.serialize import read_toml
+
+#: Unit of each numeric key of a ``[[sections]]`` table, for messages about wrong values.
+SECTION_UNITS = {
+    "length_m": "m",
+    "inner_radius_m": "m",
+    "outer_radius_m": "m",
+    "youngs_modulus_Pa": "Pa",
+    "poisson_ratio": "1",
+    "density_kg_m3": "kg/m^3",
+}
 
 
 @dataclass(frozen=True)
@@ -163,6 +174,15 @@ class StringDescription:
 
     @classmethod
     def from_dict(cls, document: dict, source: str = "") -> StringDescription:
+        """Build the description from the tables of a string description file.
+
+        Raises
+        ------
+        ConfigError
+            Naming the file (``source``), the table and key, the value found and what was
+            expected, for unknown or missing keys, values that are not numbers (or not whole
+            numbers where a count is expected) and values out of range.
+        """
         where = source or "string description"
         known_top = {"name", "sections", "mesh", "modes", "bit"}
         unknown = sorted(set(document) - known_top)
@@ -171,7 +191,7 @@ class StringDescription:
         raw_sections = document.get("sections")
         if not raw_sections or not isinstance(raw_sections, list):
             raise ConfigError(f"{where}: needs at least one [[sections]] table")
-        section_keys = {f for f in Section.__dataclass_fields__}
+        section_keys = set(Section.__dataclass_fields__)
         sections = []
         for index, raw in enumerate(raw_sections):
             if not isinstance(raw, dict):
@@ -183,35 +203,60 @@ class StringDescription:
             if missing:
                 raise ConfigError(f"{where}: section {index}: missing key(s) {missing}")
             raw = {"name": f"section {index}", **raw}
-            for key in section_keys - {"name", "elements"}:
-                if not isinstance(raw[key], int | float) or isinstance(raw[key], bool):
-                    raise ConfigError(
-                        f"{where}: section {index}: {key} must be a number, got {raw[key]!r}"
-                    )
-                raw[key] = float(raw[key])
-            sections.append(Section(**raw))
-        mesh = document.get("mesh", {})
-        modes = document.get("modes", {})
-        bit = document.get("bit", {})
-        for table, allowed in ((mesh, {"elements"}), (modes, {"count", "damping_ratios",
-                                                              "damping_ratio_rest"}),
-                               (bit, {"inertia_kg_m2"})):
+            label = f"{where}: [[sections]] entry {index} ({raw['name']!r})"
+            for key, unit in SECTION_UNITS.items():
+                raw[key] = file_number(raw[key], f"{label} {key}", unit)
+            if raw.get("elements") is not None:
+                raw["elements"] = file_number(raw["elements"], f"{label} elements", integer=True)
+            try:
+                sections.append(Section(**raw))
+            except ConfigError as error:
+                raise ConfigError(f"{where}: {error}") from error
+        mesh = _table(document, "mesh", where)
+        modes = _table(document, "modes", where)
+        bit = _table(document, "bit", where)
+        for name, table, allowed in (
+            ("mesh", mesh, {"elements"}),
+            ("modes", modes, {"count", "damping_ratios", "damping_ratio_rest"}),
+            ("bit", bit, {"inertia_kg_m2"}),
+        ):
             unknown = sorted(set(table) - allowed)
             if unknown:
-                raise ConfigError(f"{where}: unknown key(s) {unknown}; allowed: {sorted(allowed)}")
+                raise ConfigError(
+                    f"{where}: [{name}]: unknown key(s) {unknown}; allowed: {sorted(allowed)}"
+                )
         default_elements = sum(s.elements for s in sections if s.elements) or 100
-        return cls(
-            sections=tuple(sections),
-            elements=mesh.get("elements", default_elements),
-            modes=modes.get("count", 10),
-            damping_ratios=tuple(
-                float(r) for r in modes.get("damping_ratios", (0.005, 0.03, 0.03))
+        ratios = modes.get("damping_ratios", [0.005, 0.03, 0.03])
+        if not isinstance(ratios, list):
+            raise ConfigError(
+                f"{where}: [modes] damping_ratios = {ratios!r}; expected an array of "
+                "dimensionless numbers, one per mode from the first, such as [0.005, 0.03]"
+            )
+        options = {
+            "elements": file_number(
+                mesh.get("elements", default_elements), f"{where}: [mesh] elements", integer=True
             ),
-            damping_ratio_rest=float(modes.get("damping_ratio_rest", 0.005)),
-            bit_inertia_kg_m2=float(bit.get("inertia_kg_m2", 0.0)),
-            name=str(document.get("name", "string")),
-            source=source,
-        )
+            "modes": file_number(modes.get("count", 10), f"{where}: [modes] count", integer=True),
+            "damping_ratios": tuple(
+                file_number(ratio, f"{where}: [modes] damping_ratios[{index}]", "1")
+                for index, ratio in enumerate(ratios)
+            ),
+            "damping_ratio_rest": file_number(
+                modes.get("damping_ratio_rest", 0.005), f"{where}: [modes] damping_ratio_rest", "1"
+            ),
+            "bit_inertia_kg_m2": file_number(
+                bit.get("inertia_kg_m2", 0.0), f"{where}: [bit] inertia_kg_m2", "kg m^2"
+            ),
+        }
+        try:
+            return cls(
+                sections=tuple(sections),
+                name=str(document.get("name", "string")),
+                source=source,
+                **options,
+            )
+        except ConfigError as error:
+            raise ConfigError(f"{where}: {error}") from error
 
     def with_options(self, **changes) -> StringDescription:
         """Copy with some fields changed (for instance ``modes=20`` or ``elements=200``)."""
@@ -390,3 +435,11 @@ class ReducedModel:
     def initial_state(self, omega: float) -> np.ndarray:
         """State [q, q'] at t = 0 for a string at rest when the top drive starts at ``omega``."""
         return np.concatenate([np.zeros(self.modes), omega * self.initial_velocity_per_omega])
+
+
+def _table(document: dict, name: str, where: str) -> dict:
+    """The optional table ``[name]`` of a string description file (empty when absent)."""
+    table = document.get(name, {})
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: {name} = {table!r} must be a table, [{name}]")
+    return table

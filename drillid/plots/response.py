@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from drillid.simulate.metrics import ResponseMetrics  # noqa: E402
-from drillid.simulate.runner import SimulationResult  # noqa: E402
+from drillid.simulate.result import SimulationResult  # noqa: E402
 
 
 def response_figures(

@@ -20,7 +20,7 @@ import pandas as pd  # noqa: E402
 from scipy import stats as scipy_stats  # noqa: E402
 
 from drillid.plots import save_figure  # noqa: E402
-from drillid.simulate.runner import SimulationResult  # noqa: E402
+from drillid.simulate.result import SimulationResult  # noqa: E402
 from drillid.simulate.stochastic import StickSlipStatistics  # noqa: E402
 
 logger = logging.getLogger(__name__)

@@ -153,9 +153,9 @@ def write_design_report(path: str | Path, params: str | Path, string_path: str |
         "## Reproduce",
         "",
         "```bash",
-        "drillid robust-speed --omega-range 3:27 --psd-scales 1,5,14 --json rs.json "
+        "drillid robust-speed --omega 3:27 --psd-scales 1,5,14 --json rs.json "
         "--report rs_figures",
-        "drillid robust-design --objective max-rop --omega-range 3:8 --json design.json",
+        "drillid robust-design --objective max-rop --omega 3:8 --json design.json",
         "drillid design-report   # rewrites this page",
         "```",
         "",

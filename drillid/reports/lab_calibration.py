@@ -13,6 +13,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from drillid.serialize import write_text_atomic
+
 logger = logging.getLogger(__name__)
 
 MAT_MAPPING = (
@@ -28,7 +30,7 @@ def calibrate_lab(folder: str | Path, window: tuple[float, float] = WINDOW,
                   law: str = "paper") -> dict[str, dict[str, Any]]:
     """Calibrate both files of the lab record on ``window`` and the CSV over the whole record;
     returns ``{"mat": result, "csv": result, "whole": result}``."""
-    from drillid.cli.calibrate import calibrate_file
+    from drillid.identify.calibration import calibrate_file
 
     folder = Path(folder)
     runs = {
@@ -45,10 +47,25 @@ def calibrate_lab(folder: str | Path, window: tuple[float, float] = WINDOW,
     return results
 
 
-def write_lab_report(folder: str | Path, docs: str | Path = "docs",
+def write_lab_report(folder: str | Path, docs: str | Path,
                      window: tuple[float, float] = WINDOW) -> Path:
-    """Calibrate the lab record and write ``docs/calibration-lab.md`` with its figures."""
-    from drillid.cli.calibrate import parameter_table
+    """Calibrate the lab record and write ``calibration-lab.md`` with its figures.
+
+    Parameters
+    ----------
+    folder
+        Folder of the lab record (``175_completo_1.mat`` and ``lab_rig_175.csv``).
+    docs
+        Documentation folder: the page goes there, its figures into ``docs/figures``.
+    window
+        The authors' time window [s].
+
+    Returns
+    -------
+    Path
+        The page written.
+    """
+    from drillid.identify.calibration import parameter_table
     from drillid.plots.calibration import write_calibration_figures
 
     docs = Path(docs)
@@ -111,9 +128,7 @@ def write_lab_report(folder: str | Path, docs: str | Path = "docs",
         "standard errors are themselves uncertain; the whole record has many more.",
         "",
     ]
-    page = docs / "calibration-lab.md"
-    page.parent.mkdir(parents=True, exist_ok=True)
-    page.write_text("\n".join(lines))
+    page = write_text_atomic(docs / "calibration-lab.md", "\n".join(lines))
     logger.info("wrote %s", page)
     if not math.isfinite(worst):
         logger.warning("the two lab fits could not be compared")

@@ -13,27 +13,41 @@ import time as timer
 from pathlib import Path
 
 from drillid.errors import DataError
+from drillid.serialize import write_text_atomic
 
 logger = logging.getLogger(__name__)
 
 __all__ = ["LAB_FOLDS", "LAB_OPTIONS", "run_lab_loop", "write_report"]
 
-REPOSITORY_ROOT = Path(__file__).resolve().parents[2]
 #: Preparation of the lab record: the authors filter at 10 Hz; slips last about 0.3 s, so
 #: the fits keep 100 samples per second (every tenth sample of the 1 kHz record).
 LAB_OPTIONS = {"lowpass_hz": 10.0, "fit_rate_hz": 100.0}
 LAB_FOLDS = 5
 
 
-def _folder(data_dir: Path | None) -> Path:
-    folder = data_dir or REPOSITORY_ROOT.parent / "shared" / "data" / "lab_rig_real2018"
+def _folder(data_dir: str | Path) -> Path:
+    folder = Path(data_dir)
     if not (folder / "lab_rig_175.csv").is_file():
-        raise DataError(f"lab record lab_rig_175.csv not found in {folder}; pass --data-dir")
+        raise DataError(f"lab record lab_rig_175.csv not found in {folder}; give the folder "
+                        "that holds it (drillid diagnose-lab-report --data-dir FOLDER)")
     return folder
 
 
-def run_lab_loop(data_dir: Path | None = None, quick: bool = False):
-    """Load the lab record and run the loop from the base law; returns (record, auto, seconds)."""
+def run_lab_loop(data_dir: str | Path, quick: bool = False):
+    """Load the lab record and run the loop from the base law.
+
+    Parameters
+    ----------
+    data_dir
+        Folder of the lab record (``lab_rig_175.csv``).
+    quick
+        A 30-s window, 3 folds and at most 2 steps (for tests).
+
+    Returns
+    -------
+    tuple
+        (the record, the fitted :class:`~drillid.diagnose.auto.AutoDiagnosis`, seconds taken).
+    """
     from drillid.data import load_measurements
     from drillid.diagnose.auto import AutoDiagnosis
 
@@ -46,13 +60,27 @@ def run_lab_loop(data_dir: Path | None = None, quick: bool = False):
     return record, auto, timer.perf_counter() - started
 
 
-def write_report(data_dir: Path | None = None, docs_dir: Path | None = None,
-                 quick: bool = False) -> Path:
-    """Run the loop and write ``diagnosis-lab.md`` and its figure; returns the page path."""
+def write_report(data_dir: str | Path, docs_dir: str | Path, quick: bool = False) -> Path:
+    """Run the loop and write ``diagnosis-lab.md`` and its figure.
+
+    Parameters
+    ----------
+    data_dir
+        Folder of the lab record (``lab_rig_175.csv``).
+    docs_dir
+        Documentation folder: the page goes there, its figure into ``docs_dir/figures``.
+    quick
+        See :func:`run_lab_loop`.
+
+    Returns
+    -------
+    Path
+        The page written.
+    """
     from drillid.diagnose.report import steps_markdown
     from drillid.plots.diagnose import error_by_version
 
-    docs = Path(docs_dir) if docs_dir is not None else REPOSITORY_ROOT / "docs"
+    docs = Path(docs_dir)
     figures = docs / "figures"
     record, auto, seconds = run_lab_loop(data_dir, quick)
     figure = error_by_version(auto.table(), figures / "diagnosis_lab_steps.png",
@@ -98,8 +126,6 @@ def write_report(data_dir: Path | None = None, docs_dir: Path | None = None,
     final = payload["steps"][-1]
     lines += ["## Final model", "", f"`{final['model']}`:", "",
               ", ".join(f"{k} = {v:.4g}" for k, v in final["parameters"].items()), ""]
-    docs.mkdir(parents=True, exist_ok=True)
-    page = docs / "diagnosis-lab.md"
-    page.write_text("\n".join(lines))
+    page = write_text_atomic(docs / "diagnosis-lab.md", "\n".join(lines))
     logger.info("wrote %s", page)
     return page

@@ -84,8 +84,8 @@ def compile_kernels(kernels: Kernels) -> CompiledKernels:
     Raises
     ------
     CompileError
-        When no C compiler is found or compilation fails; the simulator then falls back to
-        the pure-CasADi path with a warning.
+        When no C compiler is found or compilation fails. drillid's integrator is compiled C
+        (see :mod:`drillid.simulate.runner`), so the message names how to get a compiler.
     """
     started = time.perf_counter()
     source = generate_source(kernels)
@@ -93,8 +93,9 @@ def compile_kernels(kernels: Kernels) -> CompiledKernels:
     compiler = find_compiler()
     if compiler is None:
         raise CompileError(
-            "no C compiler found (set CC or install gcc/clang); drillid can run without one, "
-            "much more slowly, through CasADi's virtual machine"
+            "no C compiler found: drillid's integrator is compiled C. Install one (gcc or "
+            "clang: `apt-get install gcc` on Debian/Ubuntu, `xcode-select --install` on macOS) "
+            "or set the CC environment variable to a compiler command"
         )
     key = hashlib.sha256(
         "\n".join([source, driver, compiler, " ".join(CFLAGS), ca.__version__, sys.platform])

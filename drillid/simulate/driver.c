@@ -10,6 +10,13 @@
  * R at every iterate; a Newton step that leaves the bracket (or has a non-positive slope) is
  * replaced by bisection. This converges for any start, and in about two iterations per step
  * when warm-started from the previous step's torque.
+ *
+ * A non-finite residual (the law evaluated to inf or NaN where no bracket is left to bisect)
+ * stops the run at that step with DRILLID_NONFINITE_LAW: it is a property of the law and its
+ * parameters, not a convergence failure, and no later step could be trusted.
+ *
+ * tests/simulate/reference_loop.py transcribes this file line by line in Python; a test runs
+ * both and compares trajectories, statistics and failures. Change them together.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -25,6 +32,7 @@
 #define DRILLID_NO_CONVERGENCE 2
 #define DRILLID_BAD_ALLOC 3
 #define DRILLID_KERNEL_ERROR 4
+#define DRILLID_NONFINITE_LAW 5
 
 /* Output columns. */
 #define OUT_TIME 0
@@ -94,9 +102,10 @@ static void interpolate(double t, long n_rows, double t0, double dt_in, int n_co
     }
 }
 
-/* Solve R(T) = 0 for the applied bit torque. Returns the number of residual evaluations;
- * *converged tells whether |R| <= tol was reached. w, a, tob receive the kinematics and torque
- * on bit at the returned T. */
+/* Solve R(T) = 0 for the applied bit torque. Returns the number of residual evaluations (-1 if
+ * a kernel failed); *converged tells whether |R| <= tol was reached. *torque and *residual_out
+ * receive the last iterate and its residual (non-finite if the law gave up there), w, a, tob
+ * the kinematics and torque on bit at it. */
 static int solve_torque(double *torque, double w_star, double a_star, const double *z,
                         const double *params, const double *consts, double rtol, int max_iter,
                         workspace *work, double *residual_out, double *w, double *a,
@@ -140,7 +149,7 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
                  * cannot overshoot the root by more than the residual itself. */
                 next = t - r;
             } else {
-                return evaluations;
+                break; /* non-finite residual and no finite bracket: nothing left to try */
             }
         }
         step = next - t;
@@ -161,7 +170,8 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
  *
  * stats[0] total residual evaluations, stats[1] largest count in one step, stats[2] largest
  * |R| of a step that did not converge, stats[3] steps that did not converge, stats[4] index of
- * the step that blew up (or -1), stats[5] last applied torque. */
+ * the step that blew up or met a non-finite residual (or -1; 0 is the initial state),
+ * stats[5] last applied torque. */
 int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, long n_rows,
                 double in_t0, double in_dt, int n_cols, const double *inputs,
                 const double *params, const double *consts, double rtol, int max_iter,
@@ -212,6 +222,11 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
                                    max_iter, &work, &residual, &w, &a, &tob, &converged);
         free(consts0);
         if (evaluations < 0) { status = DRILLID_KERNEL_ERROR; goto done; }
+        if (!isfinite(residual)) {
+            status = DRILLID_NONFINITE_LAW;
+            stats[4] = 0.0;
+            goto done;
+        }
     }
     prev_row[OUT_TIME] = t0;
     prev_row[OUT_SPEED] = w;
@@ -243,9 +258,14 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
         if (evaluations < 0) { status = DRILLID_KERNEL_ERROR; break; }
         stats[0] += evaluations;
         if (evaluations > stats[1]) stats[1] = evaluations;
+        if (!isfinite(residual)) {
+            status = DRILLID_NONFINITE_LAW;
+            stats[4] = (double)n;
+            break;
+        }
         if (!converged) {
             stats[3] += 1.0;
-            if (fabs(residual) > stats[2] || !isfinite(residual)) stats[2] = fabs(residual);
+            if (fabs(residual) > stats[2]) stats[2] = fabs(residual);
         }
         arg[0] = xhat;
         arg[1] = &torque;

@@ -28,6 +28,11 @@ that one compiled library serves every string, damping and time step with the sa
 ``update(xhat, T, z_next, c) -> x_next``
 
 ``z = [t, eta, omega, omega_dot, channels...]`` are the inputs at one instant.
+
+Every scheme also states the largest time step it allows on a model (:meth:`Scheme.step_limit`),
+derived from the retained modes: a fixed step cannot follow a mode it samples less than twice
+per period (the sampling theorem), and an explicit modal update must stay stable on the fastest
+mode. The simulator refuses a larger step.
 """
 
 from __future__ import annotations
@@ -47,6 +52,28 @@ from drillid.model.string import ReducedModel
 #: Positions in the input vector z.
 Z_TIME, Z_ETA, Z_OMEGA, Z_OMEGA_DOT = 0, 1, 2, 3
 BASE_INPUTS = ("time_s", "eta", "top_speed_rad_s", "top_acceleration_rad_s2")
+
+
+@dataclass(frozen=True)
+class StepLimit:
+    """The largest time step a scheme allows on a model, and the mode and rule that set it.
+
+    Attributes
+    ----------
+    dt_s
+        The limit [s]: steps above it are refused.
+    mode
+        The mode that sets it (1 = the fundamental).
+    frequency_hz
+        That mode's natural frequency [Hz].
+    rule
+        The rule in words, for messages.
+    """
+
+    dt_s: float
+    mode: int
+    frequency_hz: float
+    rule: str
 
 
 @dataclass(frozen=True)
@@ -126,6 +153,25 @@ class Scheme:
         if not (isinstance(dt, int | float) and math.isfinite(dt) and dt > 0):
             raise ConfigError(f"time step dt must be a positive number of seconds, got {dt!r}")
 
+    def step_limit(self, model: ReducedModel) -> StepLimit:
+        """The largest step on ``model``: the highest retained mode sampled twice per period.
+
+        The bit torque couples every retained mode to the bit speed, and a fixed step sees the
+        motion only at the step times. By the sampling theorem a mode of angular frequency
+        ``omega`` is followed only while ``omega dt < pi`` (``dt < T / 2``, T its period);
+        beyond that the fastest mode's exchange with the bit aliases to a lower frequency, and
+        refining no longer converges smoothly. The natural (undamped) frequency is used: the
+        damped one is lower by a factor ``sqrt(1 - zeta^2)``, a few parts in 1e5 here.
+        Schemes with a stricter bound (an explicit update's stability) override this.
+        """
+        index = int(np.argmax(model.omega_rad_s))
+        omega = float(model.omega_rad_s[index])
+        return StepLimit(
+            dt_s=math.pi / omega, mode=index + 1, frequency_hz=omega / (2 * math.pi),
+            rule="a fixed step must sample every retained mode at least twice per period "
+                 "(dt <= T / 2 of the highest mode)",
+        )
+
     # ------------------------------------------------------------------ symbolic
     def predictor(
         self, x: ca.SX, t_prev: ca.SX, z_prev: ca.SX, z_next: ca.SX, c: ca.SX, modes: int
@@ -196,6 +242,13 @@ class ExponentialScheme(Scheme):
     ``t_{n+1}`` is the unknown of the implicit equation. The linear part carries no
     discretisation error at all, so the step is limited only by how fast the bit torque changes,
     which allows steps some ten times larger than the explicit schemes at equal accuracy.
+
+    Step limit: the propagation is stable for any step, so the limit is the sampling one of
+    :meth:`Scheme.step_limit`, ``dt <= pi / omega_max``: the first-order hold of the bit torque
+    must see the highest retained mode at least twice per period. On the paper's field string
+    (10 modes, highest 3.09 Hz) that is 0.16 s, far above the default 5 ms; below it the error
+    of the severity grows smoothly with the square of the step (below 0.01 % at 20 ms, see the
+    convergence table of docs/validation.md).
     """
 
     name = "exponential"
@@ -277,6 +330,14 @@ class PaperScheme(Scheme):
     The bit speed and acceleration at ``t_{n+1}`` both depend on ``T_{n+1}``, which is solved
     consistently (the paper's Algorithm 1 leaves this loop open). Treating the stiff Coulomb
     term implicitly keeps the stuck bit from chattering.
+
+    Step limit: the modal stiffness and damping are explicit. For one mode the step maps
+    ``(q, q')`` by a matrix with determinant ``1 - 2 zeta x`` and trace ``2 - x^2 - 2 zeta x``,
+    ``x = omega dt``; its eigenvalues stay inside the unit circle (Jury's conditions) while
+    ``x^2 + 4 zeta x < 4``, that is ``omega dt < 2 (sqrt(1 + zeta^2) - zeta)``. This is
+    stricter than the sampling limit (``omega dt < pi``), so it sets the step limit: about
+    ``T / pi`` of the highest retained mode, 0.10 s on the paper's field string, where the
+    default is 0.512 ms. A step beyond it makes the fastest mode grow without bound.
     """
 
     name = "paper"
@@ -285,6 +346,19 @@ class PaperScheme(Scheme):
 
     def n_scheme_constants(self, modes: int) -> int:
         return 1  # dt
+
+    def step_limit(self, model: ReducedModel) -> StepLimit:
+        """Stability of the explicit modal update, ``omega dt < 2 (sqrt(1 + zeta^2) - zeta)``,
+        for every retained mode; the smallest bound wins (see the class docstring)."""
+        omega, zeta = model.omega_rad_s, model.damping
+        bounds = 2.0 * (np.sqrt(1.0 + zeta**2) - zeta) / omega
+        index = int(np.argmin(bounds))
+        return StepLimit(
+            dt_s=float(bounds[index]), mode=index + 1,
+            frequency_hz=float(omega[index]) / (2 * math.pi),
+            rule="the explicit modal update is stable only while omega dt < "
+                 "2 (sqrt(1 + zeta^2) - zeta) for every retained mode (about T / pi)",
+        )
 
     def numeric(self, model: ReducedModel, dt: float) -> tuple[np.ndarray, float, float]:
         phi2 = float(model.bit_shape @ model.bit_shape)

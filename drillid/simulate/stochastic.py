@@ -42,7 +42,8 @@ from drillid.model.law import BitRockLaw
 from drillid.model.psd import PSDModel
 from drillid.model.string import StringDescription
 from drillid.simulate.metrics import STICK_THRESHOLD_RAD_S, ResponseMetrics
-from drillid.simulate.runner import SimulationResult, Simulator
+from drillid.simulate.result import SimulationResult
+from drillid.simulate.runner import Simulator
 
 logger = logging.getLogger(__name__)
 

@@ -11,10 +11,11 @@ from drillid.cli.main import cli
 @pytest.mark.parametrize(
     ("arguments", "message"),
     [
-        (["validate", "--params", "missing.toml", "--quick"], "parameter file not found"),
-        (["validate", "--string", "missing.toml", "--quick"], "not found"),
-        (["design-report", "--params", "missing.toml", "--quick", "--workers", "1"],
+        (["validate", "--params", "missing.toml", "--quick", "--out", "v.md"],
          "parameter file not found"),
+        (["validate", "--string", "missing.toml", "--quick", "--out", "v.md"], "not found"),
+        (["design-report", "--params", "missing.toml", "--quick", "--workers", "1", "--out",
+          "d.md"], "parameter file not found"),
         (["robust-design", "--omega-range", "9:4"], "empty or reversed"),
         (["robust-design", "--grid", "6by4"], "--grid must look like 6x4"),
         (["robust-design", "--risk", "2", "--workers", "1", "--duration", "10"],

@@ -10,11 +10,11 @@ from click.testing import CliRunner
 
 from drillid.cli.common import DEFAULT_STRING
 from drillid.cli.main import cli
-from drillid.identify.lawfit import synthetic_record
 from drillid.model.law import BitRockLaw
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.simulate.runner import Simulator
+from drillid.synth import law_record
 
 LAW = BitRockLaw.named("paper")
 
@@ -22,7 +22,7 @@ LAW = BitRockLaw.named("paper")
 @pytest.fixture(scope="module")
 def twin_csv(tmp_path_factory):
     path = tmp_path_factory.mktemp("twin") / "twin.csv"
-    synthetic_record(LAW, LAW.parameters.defaults(), duration=200.0, seed=4).to_csv(path,
+    law_record(LAW, LAW.parameters.defaults(), duration=200.0, seed=4).to_csv(path,
                                                                                   index=False)
     return path
 
@@ -56,7 +56,7 @@ def test_calibrate_writes_parameters_summary_and_report(calibrated, twin_csv):
     for name in ("torque_speed.png", "residuals.png", "psd_fit.png", "summary.md"):
         assert (report / name).stat().st_size > 0
     # Enough cycles: their statistics are reported. The twin's cycles are 1-3 s of stick and
-    # 3-7 s of slip (synthetic_record's defaults).
+    # 3-7 s of slip (law_record's defaults).
     cycles = summary["cycles"]
     assert cycles["n_cycles"] >= 3 and "skipped" not in cycles
     assert 5.0 < cycles["mean_period_s"] < 9.0 and 1.0 < cycles["mean_stick_s"] < 3.0
@@ -112,7 +112,7 @@ def test_bad_inputs_give_clear_errors(twin_csv, tmp_path, arguments, message):
 
 
 def test_missing_torque_column_names_the_column(tmp_path):
-    frame = synthetic_record(LAW, LAW.parameters.defaults(), duration=60.0, seed=1)
+    frame = law_record(LAW, LAW.parameters.defaults(), duration=60.0, seed=1)
     path = tmp_path / "no_torque.csv"
     frame.drop(columns=["torque_on_bit_Nm"]).to_csv(path, index=False)
     result = CliRunner().invoke(cli, ["calibrate", str(path), "--out", str(tmp_path / "p.toml")])
@@ -139,7 +139,7 @@ def test_real_lab_record_mat_and_csv_agree(lab_data_dir):
 def test_record_without_stick_calibrates_on_defaults(tmp_path):
     """A torsional oscillation that never sticks has no cycles: the slip-sample fit needs none,
     so calibrate works on its defaults and says that the cycle-based outputs are skipped."""
-    frame = synthetic_record(LAW, LAW.parameters.defaults(), duration=120.0, stick=False)
+    frame = law_record(LAW, LAW.parameters.defaults(), duration=120.0, stick=False)
     assert frame["bit_speed_rad_s"].min() > 1.0  # never sticks
     path = tmp_path / "no_stick.csv"
     frame.to_csv(path, index=False)

@@ -40,10 +40,10 @@ def test_calibrate_with_wob_coupling_recovers_b0_within_its_standard_error(
 def _hopeless(kind: str, tmp_path: Path) -> Path:
     import numpy as np
 
-    from drillid.identify.lawfit import synthetic_record
+    from drillid.synth import law_record
 
     law = BitRockLaw.named("paper")
-    frame = synthetic_record(law, law.parameters.defaults(), duration=120.0, seed=2)
+    frame = law_record(law, law.parameters.defaults(), duration=120.0, seed=2)
     rng = np.random.default_rng(2)
     if kind == "constant_speed":
         frame["bit_speed_rad_s"] = 12.6 + rng.normal(0.0, 0.02, len(frame))
@@ -55,7 +55,7 @@ def _hopeless(kind: str, tmp_path: Path) -> Path:
         starts = np.flatnonzero(np.diff(stick.astype(int)) == 1) + 1
         frame = frame.iloc[: starts[1] if starts[0] == 0 else starts[0]].copy()
         if len(frame) < 200:  # the record began in slip: keep the first full slip instead
-            frame = synthetic_record(law, law.parameters.defaults(), duration=12.0, seed=2)
+            frame = law_record(law, law.parameters.defaults(), duration=12.0, seed=2)
     path = tmp_path / f"{kind}.csv"
     frame.to_csv(path, index=False)
     return path

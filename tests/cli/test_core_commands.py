@@ -24,7 +24,7 @@ def test_simulate_writes_summary_series_and_figures(runner, tmp_path):
     result = runner.invoke(cli, [
         "simulate", "--omega", "12.6", "--duration", "200",
         "--out", str(tmp_path / "run.parquet"), "--json", str(tmp_path / "summary.json"),
-        "--figures", str(tmp_path / "figures"),
+        "--report", str(tmp_path / "figures"),
     ])
     assert result.exit_code == 0, result.output
     summary = json.loads((tmp_path / "summary.json").read_text())
@@ -56,9 +56,13 @@ def test_simulate_stochastic_run_differs_from_deterministic(runner, tmp_path):
     [
         (["--omega", "12.6", "--scheme", "rk4"], "rk4"),
         (["--omega", "-3"], "omega must be a positive"),
+        # A step the scheme cannot resolve, or one that skips output rows, is refused before
+        # the run (it used to be accepted and blow up, or print "regime: None").
         (["--omega", "12.6", "--duration", "100", "--scheme", "paper", "--dt", "0.2"],
-         "blew up"),
-        (["--omega", "12.6", "--config", "missing.toml"], "not found"),
+         "accuracy limit"),
+        (["--omega", "12.6", "--duration", "100", "--scheme", "paper", "--dt", "0.05"],
+         "output interval"),
+        (["--omega", "12.6", "--string", "missing.toml"], "not found"),
     ],
 )
 def test_simulate_bad_input(runner, arguments, message):
@@ -76,7 +80,7 @@ def test_simulate_rejects_a_file_that_is_not_a_parameter_file(runner, tmp_path):
 
 
 def test_demo_runs_and_saves_figures(runner, tmp_path):
-    result = runner.invoke(cli, ["demo", "--out-dir", str(tmp_path), "--duration", "200",
+    result = runner.invoke(cli, ["demo", "--report", str(tmp_path), "--duration", "200",
                                  "--quick"])
     assert result.exit_code == 0, result.output
     assert "gamma" in result.output

@@ -8,14 +8,14 @@ import pytest
 from click.testing import CliRunner
 
 from drillid.cli.main import cli
-from drillid.identify.lawfit import synthetic_record
 from drillid.model.law import BitRockLaw
+from drillid.synth import law_record
 
 
 @pytest.fixture(scope="module")
 def record(tmp_path_factory) -> Path:
     law = BitRockLaw.named("paper")
-    frame = synthetic_record(law, law.parameters.defaults(), duration=60.0, seed=1)
+    frame = law_record(law, law.parameters.defaults(), duration=60.0, seed=1)
     path = tmp_path_factory.mktemp("data") / "record.csv"
     frame.to_csv(path, index=False)
     return path

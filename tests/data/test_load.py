@@ -403,3 +403,28 @@ def test_real_top_speed_glitches_are_flagged(lab_csv):
     # The bit-speed and torque channels are clean; the law fit keeps its samples.
     assert lab_csv.valid_for("bit_speed_rad_s", "torque_on_bit_Nm").mean() > 0.99
     assert lab_csv.metadata["n_cycles"] >= 50
+
+
+@pytest.mark.realdata
+def test_real_dips_are_masked_and_clean_channels_are_not(lab_csv):
+    """The deep dips of the top speed are glitches; the other channels have none.
+
+    A dip counts when the top speed sits more than 10 rad/s below its 151-ms running median:
+    the signal's own slip oscillations stay within about 4 rad/s of it, so deeper samples are
+    glitches by inspection (isolated V-shaped dips of 5-9 ms to about -20 rad/s).
+    """
+    from scipy.ndimage import median_filter
+
+    values = lab_csv.frame["top_speed_rad_s"].to_numpy()
+    dips = values - median_filter(values, size=151, mode="reflect") < -10.0
+    spike = lab_csv.flags["spike:top_speed_rad_s"].to_numpy()
+    erratic = lab_csv.flags["erratic:top_speed_rad_s"].to_numpy()
+    assert dips.sum() > 800
+    # The check before issue 11 masked 93 % of them, and 76 % of those outside the erratic
+    # stretches with its spike flags; the one dip still missed sits on a 9 rad/s step.
+    assert (spike | erratic)[dips].mean() > 0.97
+    assert spike[dips & ~erratic].mean() > 0.9
+    # Only dips are flagged: no spike of the top speed lies above its running median.
+    assert not (spike & (values > median_filter(values, size=151, mode="reflect"))).any()
+    for name in ("bit_speed_rad_s", "torque_on_bit_Nm", "wob_N"):
+        assert not lab_csv.flags[f"spike:{name}"].any(), name

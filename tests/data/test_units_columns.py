@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -14,8 +15,14 @@ from drillid.data.columns import (
     read_data_card,
     resolve_columns,
 )
-from drillid.data.units import canonical_unit, conversion_factor, known_units, to_si
-from drillid.errors import DataError
+from drillid.data.units import (
+    canonical_unit,
+    conversion_factor,
+    file_number,
+    known_units,
+    to_si,
+)
+from drillid.errors import ConfigError, DataError
 
 
 @pytest.mark.parametrize(
@@ -182,3 +189,18 @@ def test_data_card_must_declare_synthetic(tmp_path):
 
 def test_every_column_has_a_known_si_unit():
     assert {column.unit for column in COLUMNS.values()} == {"s", "rad/s", "N m", "N", "m"}
+
+
+def test_file_number_accepts_numbers_and_refuses_lookalikes():
+    assert file_number(3, "f.toml: [a] b", "m") == 3.0
+    assert isinstance(file_number(3, "f.toml: [a] b", "m"), float)
+    assert file_number(7, "f.toml: [a] n", integer=True) == 7
+    # TOML's booleans are Python ints; a count of `true` must not become 1.
+    for value, shown in ((True, "true (a boolean)"), ("2.5", '"2.5" (a string)'),
+                         ([1.0], "[1.0] (an array)"), ({"x": 1}, "a table")):
+        with pytest.raises(ConfigError, match=re.escape(f"f.toml: [a] b = {shown}; expected")):
+            file_number(value, "f.toml: [a] b", "m")
+    with pytest.raises(ConfigError, match=re.escape("= 2.0 (a float); expected a whole number")):
+        file_number(2.0, "f.toml: [a] n", integer=True)
+    with pytest.raises(ConfigError, match="expected a dimensionless number$"):
+        file_number(False, "f.toml: [a] ratio", "1")

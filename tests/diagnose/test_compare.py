@@ -7,17 +7,17 @@ import pytest
 
 from drillid.diagnose.compare import compare_law
 from drillid.diagnose.residuals import residual_maps, summarize
-from drillid.identify.lawfit import synthetic_record
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PaperPSD
+from drillid.synth import law_record
 
 LAW = BitRockLaw.named("paper")
 VALUES = LAW.parameters.defaults()
 
 
 def _record(bias: float = 0.0):
-    frame = synthetic_record(LAW, VALUES, duration=200.0, seed=4, eta_psd=PaperPSD(scale=0.1),
-                             noise_fraction=0.0, speed_noise_rad_s=0.0, smoothing_samples=1)
+    frame = law_record(LAW, VALUES, duration=200.0, seed=4, eta_psd=PaperPSD(scale=0.1),
+                       noise_fraction=0.0, speed_noise_rad_s=0.0, smoothing_samples=1)
     speed = frame.attrs["true_speed"]
     acceleration = frame.attrs["true_acceleration"]
     # The known discrepancy: torque 15 % above the law below 2 rad/s while decelerating (the

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from drillid.data.prepared import prepare_data
 from drillid.diagnose.crossval import (
     CVScore,
     block_folds,
@@ -14,9 +15,9 @@ from drillid.diagnose.crossval import (
 )
 from drillid.diagnose.fitting import FitOutcome, WeightedLawProblem
 from drillid.errors import ConfigError
-from drillid.identify.lawfit import prepare_data, synthetic_record
 from drillid.identify.policy import held_fixed
 from drillid.model.law import BitRockLaw
+from drillid.synth import law_record
 
 
 def test_blocks_are_contiguous_equal_and_gapped() -> None:
@@ -83,8 +84,8 @@ def test_significance_rule() -> None:
 def test_weighted_fit_recovers_the_law_from_a_wrong_start() -> None:
     law = BitRockLaw.named("paper")
     truth = {**law.parameters.defaults(), "b0": -3000.0, "b2": 2.0, "beta1": 0.2}
-    frame = synthetic_record(law, truth, duration=200.0, seed=5, noise_fraction=0.002,
-                             eta_psd=None)
+    frame = law_record(law, truth, duration=200.0, seed=5, noise_fraction=0.002,
+                       eta_psd=None)
     prepared = prepare_data(frame, [])
     # The exponents are held at the truth: with them free the paper's law has a flat ridge
     # (b2, b3, b4, b5 trade off) that says nothing about the weighted fit itself.

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from drillid import synth
-from drillid.diagnose.candidates import Diagnosis, absorption
+from drillid.diagnose.candidates import Diagnosis
+from drillid.diagnose.identifiability import absorption
 
 DURATION_S = 200.0
 

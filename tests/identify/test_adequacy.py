@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.signal import find_peaks
 
+from drillid.data.prepared import prepare_data
 from drillid.errors import DataError
 from drillid.identify.adequacy import (
     FEW_CYCLES,
@@ -14,14 +15,14 @@ from drillid.identify.adequacy import (
     assess_fit_data,
     check_fit_data,
 )
-from drillid.identify.lawfit import prepare_data, synthetic_record
 from drillid.model.gaussian import GaussianProcess
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PaperPSD
+from drillid.synth import law_record
 
 LAW = BitRockLaw.named("paper")
 VALUES = LAW.parameters.defaults()
-DT = 0.02  # synthetic_record's default 50 Hz
+DT = 0.02  # law_record's default 50 Hz
 
 
 def slip_samples(frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -34,7 +35,7 @@ def slip_samples(frame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 @pytest.fixture(scope="module")
 def twin_speed() -> tuple[np.ndarray, np.ndarray]:
     """(time, speed) of the usable samples of a realistic stick-slip twin (300 s)."""
-    time, speed, _ = slip_samples(synthetic_record(LAW, VALUES, duration=300.0, seed=4))
+    time, speed, _ = slip_samples(law_record(LAW, VALUES, duration=300.0, seed=4))
     return time, speed
 
 
@@ -42,7 +43,7 @@ def twin_speed() -> tuple[np.ndarray, np.ndarray]:
 @pytest.mark.parametrize("stick", [True, False])
 @pytest.mark.parametrize(("seed", "duration"), [(0, 120.0), (1, 300.0), (2, 600.0)])
 def test_good_twins_pass_without_warnings(stick: bool, seed: int, duration: float) -> None:
-    frame = synthetic_record(LAW, VALUES, duration=duration, seed=seed, stick=stick)
+    frame = law_record(LAW, VALUES, duration=duration, seed=seed, stick=stick)
     time, speed, torque = slip_samples(frame)
     assert check_fit_data(speed, torque, time) == []
     found = assess_fit_data(speed, torque, time)
@@ -54,7 +55,7 @@ def test_good_twins_pass_without_warnings(stick: bool, seed: int, duration: floa
 
 
 def test_slip_phases_are_counted_exactly() -> None:
-    frame = synthetic_record(LAW, VALUES, duration=300.0, seed=1, stick=False)
+    frame = law_record(LAW, VALUES, duration=300.0, seed=1, stick=False)
     truth = find_peaks(frame.attrs["true_speed"])[0].size
     time, speed, torque = slip_samples(frame)
     assert assess_fit_data(speed, torque, time).n_slip_phases == truth
@@ -62,7 +63,7 @@ def test_slip_phases_are_counted_exactly() -> None:
 
 def test_what_the_fit_sees_passes_too() -> None:
     # The samples LawFit fits (stick margins removed, its Savitzky-Golay acceleration).
-    frame = synthetic_record(LAW, VALUES, duration=120.0, seed=7)
+    frame = law_record(LAW, VALUES, duration=120.0, seed=7)
     prepared = prepare_data(frame)
     used = prepared.used
     assert check_fit_data(prepared.speed[used], prepared.torque[used], prepared.time[used],
@@ -132,7 +133,7 @@ def test_weak_speed_dependence_is_a_warning(twin_speed) -> None:
 
 
 def test_stated_torque_noise() -> None:
-    frame = synthetic_record(LAW, VALUES, duration=120.0, seed=0)
+    frame = law_record(LAW, VALUES, duration=120.0, seed=0)
     time, speed, torque = slip_samples(frame)
     plain = assess_fit_data(speed, torque, time).explained_fraction
     # The fraction beyond a stated noise is of a smaller variance, so it is larger.
@@ -145,7 +146,7 @@ def test_stated_torque_noise() -> None:
 # --------------------------------------------------------------------------- (d) cycles
 def cut_to_phases(stick: bool, count: int):
     """A twin cut from mid-way between two slip peaks to mid-way after ``count`` more."""
-    frame = synthetic_record(LAW, VALUES, duration=120.0, seed=2, stick=stick)
+    frame = law_record(LAW, VALUES, duration=120.0, seed=2, stick=stick)
     time = frame["time_s"].to_numpy()
     peaks = time[find_peaks(frame.attrs["true_speed"])[0]]
     start = 0.5 * (peaks[3] + peaks[4])

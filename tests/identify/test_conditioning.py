@@ -7,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from drillid.identify.lawfit import synthetic_record
 from drillid.identify.policy import (
     bound_side,
     determined_combinations,
@@ -16,14 +15,15 @@ from drillid.identify.policy import (
 )
 from drillid.identify.problem import LawProblem, LawSamples
 from drillid.model.law import BitRockLaw
+from drillid.synth import law_record
 
 PAPER = BitRockLaw.named("paper")
 TRUTH = PAPER.parameters.defaults()
 
 
 def _samples(law: BitRockLaw, values: dict[str, float], duration: float = 120.0) -> LawSamples:
-    frame = synthetic_record(law, values, duration=duration, seed=4, speed_noise_rad_s=0.0,
-                             smoothing_samples=1)
+    frame = law_record(law, values, duration=duration, seed=4, speed_noise_rad_s=0.0,
+                       smoothing_samples=1)
     speed = frame.attrs["true_speed"]
     keep = speed > 1.0
     return LawSamples(speed[keep], frame.attrs["true_acceleration"][keep],
@@ -126,7 +126,7 @@ def test_determined_combinations_name_products_ratios_and_singles() -> None:
 
 def test_every_fit_holds_the_effects_constants() -> None:
     law = BitRockLaw.named("paper", ["wob_coupling", "rock_drift"])
-    frame = synthetic_record(PAPER, TRUTH, duration=60.0, seed=1)
+    frame = law_record(PAPER, TRUTH, duration=60.0, seed=1)
     frame["wob_N"] = 1.0e5 + 1.0e3 * np.sin(frame["time_s"].to_numpy())
     fixed = held_fixed(law, frame)
     constants = [name for effect in law.effects for name in effect.fixed_prefixed()]

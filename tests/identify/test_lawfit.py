@@ -8,12 +8,14 @@ import pytest
 
 from drillid.bench.reference import law_curve_error
 from drillid.errors import ConfigError, DataError, FitError
-from drillid.identify.lawfit import LawFit, synthetic_record
-from drillid.identify.psdfit import PSDFit, welch_psd
+from drillid.identify.lawfit import LawFit
+from drillid.identify.psdfit import PSDFit
+from drillid.identify.spectrum import welch_psd
 from drillid.model.effects import Effect, register_effect
 from drillid.model.effects.base import parameter
 from drillid.model.law import BitRockLaw
 from drillid.parameters import ParameterSet
+from drillid.synth import law_record
 
 LAW = BitRockLaw.named("paper")
 TRUTH = LAW.parameters.defaults()
@@ -23,7 +25,7 @@ TRUTH = LAW.parameters.defaults()
 def realistic_fit():
     # 300 s at 50 Hz with eta (paper PSD), 0.5 % torque noise, 0.02 rad/s speed noise and a
     # 5-sample moving average; the acceleration is estimated from the noisy speed.
-    frame = synthetic_record(LAW, TRUTH, duration=300.0, seed=3)
+    frame = law_record(LAW, TRUTH, duration=300.0, seed=3)
     return frame, LawFit(starts=FAR_START).fit(frame)
 
 
@@ -69,7 +71,7 @@ def test_stick_samples_are_excluded_and_do_not_matter(realistic_fit):
     # Same record with a wildly different stick torque (set by the string, 3x): same fit.
     # The margin must cover the 5-sample smoothing, which leaks stick torque into the first
     # and last two slip samples.
-    other = synthetic_record(LAW, TRUTH, duration=300.0, seed=3, stick_torque_factor=3.0)
+    other = law_record(LAW, TRUTH, duration=300.0, seed=3, stick_torque_factor=3.0)
     assert not np.allclose(other["torque_on_bit_Nm"], frame["torque_on_bit_Nm"])
     fit = LawFit(starts=FAR_START, margin_s=0.1).fit(frame)
     refit = LawFit(starts=FAR_START, margin_s=0.1).fit(other)
@@ -106,8 +108,8 @@ def test_standard_errors_cover_the_truth_at_about_the_nominal_rate():
     # about 0.3-0.5 here) fails it.
     hits, hits_iid = [], []
     for seed in range(30):
-        frame = synthetic_record(LAW, TRUTH, duration=200.0, seed=100 + seed,
-                                 speed_noise_rad_s=0.0, smoothing_samples=1)
+        frame = law_record(LAW, TRUTH, duration=200.0, seed=100 + seed,
+                           speed_noise_rad_s=0.0, smoothing_samples=1)
         frame["bit_acceleration_rad_s2"] = frame.attrs["true_acceleration"]
         fit = LawFit(starts=2).fit(frame)
         errors = np.array([fit.std_errors_[n] for n in fit.free_])
@@ -124,8 +126,8 @@ def test_standard_errors_cover_the_truth_at_about_the_nominal_rate():
 def test_psd_of_eta_is_recovered_end_to_end():
     # Law fit, eta = T / T_law - 1 (Eq. 14), Welch and the Eq. (15) fit. No stick (eta is then
     # defined everywhere) and a small sensor noise (a white floor would flatten the tail).
-    frame = synthetic_record(LAW, TRUTH, duration=1000.0, seed=7, stick=False,
-                             noise_fraction=2e-4, speed_noise_rad_s=0.0, smoothing_samples=1)
+    frame = law_record(LAW, TRUTH, duration=1000.0, seed=7, stick=False,
+                       noise_fraction=2e-4, speed_noise_rad_s=0.0, smoothing_samples=1)
     frame["bit_acceleration_rad_s2"] = frame.attrs["true_acceleration"]
     fit = LawFit(starts=1).fit(frame)
     eta = fit.eta()
@@ -142,13 +144,13 @@ def test_psd_of_eta_is_recovered_end_to_end():
 
 
 def test_ipopt_failure_is_a_fit_error_with_status_and_hints():
-    frame = synthetic_record(LAW, TRUTH, duration=60.0, seed=1)
+    frame = law_record(LAW, TRUTH, duration=60.0, seed=1)
     with pytest.raises(FitError, match="Maximum_Iterations_Exceeded.*Hints"):
         LawFit(max_iter=1, starts=2).fit(frame)
 
 
 def test_bad_inputs_give_clear_errors():
-    frame = synthetic_record(LAW, TRUTH, duration=60.0, seed=1)
+    frame = law_record(LAW, TRUTH, duration=60.0, seed=1)
     with pytest.raises(DataError, match="torque_on_bit_Nm"):
         LawFit().fit(frame.drop(columns=["torque_on_bit_Nm"]))
     with pytest.raises(ConfigError, match="unknown parameter"):
@@ -168,8 +170,8 @@ def test_base_law_and_mean_cycle_target():
     # the law must come back. With cycles of different amplitude the phase average of torque
     # is not the law at the averaged speed (measured: b0 off by 40 %), which is why "slip"
     # is the default target.
-    frame = synthetic_record(base, truth, duration=200.0, seed=5, peak_speed_range=(20, 20),
-                             slip_range_s=(5.0, 5.0), stick_range_s=(2.0, 2.0))
+    frame = law_record(base, truth, duration=200.0, seed=5, peak_speed_range=(20, 20),
+                       slip_range_s=(5.0, 5.0), stick_range_s=(2.0, 2.0))
     fit = LawFit(law="base", target="mean_cycle").fit(frame)
     assert "beta1" not in fit.params_
     assert fit.n_target_points_ < 200  # slip bins of the mean cycle
@@ -206,7 +208,7 @@ def wob_scale_effect(effect_registry) -> str:
 def test_effects_with_channels_are_fitted_like_the_base_parameters(wob_scale_effect):
     law = BitRockLaw.named("paper", [wob_scale_effect])
     assert law.channels == ["wob_N"]
-    frame = synthetic_record(LAW, TRUTH, duration=200.0, seed=9)
+    frame = law_record(LAW, TRUTH, duration=200.0, seed=9)
     rng = np.random.default_rng(9)
     wob = 1000.0 + 300.0 * np.sin(2 * np.pi * frame["time_s"] / 47.0) + rng.normal(0, 5, len(frame))
     frame["wob_N"] = wob
@@ -222,7 +224,7 @@ def test_effects_with_channels_are_fitted_like_the_base_parameters(wob_scale_eff
 def test_predict_and_unfitted_errors():
     with pytest.raises(FitError, match="not fitted"):
         LawFit().predict(np.array([1.0]))
-    frame = synthetic_record(LAW, TRUTH, duration=60.0, seed=2)
+    frame = law_record(LAW, TRUTH, duration=60.0, seed=2)
     fit = LawFit(starts=1).fit(frame)
     speed = np.array([5.0, 10.0])
     assert np.allclose(fit.predict(speed, 0.0), LAW.evaluate(speed, 0.0, fit.params_))

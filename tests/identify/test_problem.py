@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from drillid.errors import ConfigError, DataError, FitError
-from drillid.identify.lawfit import LawFit, synthetic_record
+from drillid.identify.lawfit import LawFit
 from drillid.identify.problem import (
     EXPONENT_GAP,
     LawProblem,
@@ -14,6 +14,7 @@ from drillid.identify.problem import (
     normalising_scales,
 )
 from drillid.model.law import BitRockLaw
+from drillid.synth import law_record
 
 #: Eq. (11) of the paper with its printed values, written out here independently of the code.
 PAPER = {"b0": -3478.0, "b1": 938.0, "b2": 2.56, "b3": 0.38, "b4": 0.78, "b5": 1.1}
@@ -154,8 +155,8 @@ def test_lawfit_recovers_a_viscous_coefficient() -> None:
     # effect's default (50), not the truth (200).
     law = BitRockLaw.named("paper", ["viscous"])
     truth = {**law.parameters.defaults(), "viscous_coefficient": 200.0}
-    record = synthetic_record(law, truth, duration=200.0, seed=4, eta_psd=None,
-                              noise_fraction=0.002)
+    record = law_record(law, truth, duration=200.0, seed=4, eta_psd=None,
+                        noise_fraction=0.002)
     # b0 and b2 trade off (correlation 0.996 on this record), so b2 is held with the shape.
     fixed = {k: truth[k] for k in ("b1", "b2", "b3", "b4", "b5", "beta1", "beta2")}
     fit = LawFit(law, fixed=fixed, starts=1).fit(record)

@@ -14,7 +14,8 @@ import pytest
 import scipy.signal
 
 from drillid.errors import DataError, FitError
-from drillid.identify.psdfit import PSDFit, eta_from_torque, welch_psd
+from drillid.identify.psdfit import PSDFit
+from drillid.identify.spectrum import eta_from_torque, welch_psd
 from drillid.model.gaussian import GaussianProcess, realization_seed
 from drillid.model.psd import PaperPSD
 

@@ -284,7 +284,22 @@ def test_registry_rejects_bad_definitions(effect_registry) -> None:
             name = "not_an_effect"
             summary = "x"
 
-    assert not {"no_summary_effect", "not_an_effect"} & set(EFFECTS)
+    with pytest.raises(ConfigError, match="acts_on"):
+        @register_effect
+        class NowhereEffect(Effect):
+            name = "nowhere_effect"
+            summary = "x"
+            acts_on = "elsewhere"
+
+    with pytest.raises(ConfigError, match="clock_parameters names"):
+        @register_effect
+        class ClockEffect(Effect):
+            name = "clock_effect"
+            summary = "x"
+            clock_parameters = ("t_ref",)
+
+    assert not {"no_summary_effect", "not_an_effect", "nowhere_effect", "clock_effect"} & set(
+        EFFECTS)
     with pytest.raises(ConfigError, match="known effects: .*stiction"):
         get_effect("stikshun")
 

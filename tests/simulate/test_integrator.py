@@ -1,4 +1,8 @@
-"""The compiled integrator against analytic solutions, converged references and itself."""
+"""The compiled integrator against analytic solutions, converged references and itself.
+
+The driver against its Python transcription and on failures: test_driver.py; the step limit:
+test_step_limit.py.
+"""
 
 from __future__ import annotations
 
@@ -9,10 +13,9 @@ import pytest
 import scipy.linalg
 import scipy.signal
 
-from drillid.errors import ConfigError, IntegratorBlowUpError
+from drillid.errors import ConfigError
 from drillid.model.law import BitRockLaw
 from drillid.model.string import StringDescription
-from drillid.simulate import compiler
 from drillid.simulate.runner import Simulator
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -120,33 +123,11 @@ def test_no_step_to_step_chatter(string, law):
     assert fractions["paper-lagged"] > 1e-2
 
 
-def test_compiled_and_casadi_paths_agree(string, law):
-    compiled = Simulator(string, law, backend="compiled").run(6.0, 40.0, STICKING)
-    interpreted = Simulator(string, law, backend="casadi").run(6.0, 40.0, STICKING)
-    assert interpreted.backend == "casadi" and compiled.backend == "compiled"
-    np.testing.assert_allclose(compiled.data, interpreted.data, rtol=1e-9, atol=1e-9)
-
-
-def test_missing_compiler_warns_and_falls_back(string, law, monkeypatch):
-    monkeypatch.setenv("CC", "/nonexistent/cc")
-    compiler.clear_loaded()
-    simulator = Simulator(string, law)
-    with pytest.warns(RuntimeWarning, match="no C compiler"):
-        result = simulator.run(12.6, 2.0)
-    assert result.backend == "casadi"
-    compiler.clear_loaded()
-
-
 def test_a_sticking_bit_has_stick_phases(string, law):
     metrics = Simulator(string, law).run(6.0, 600.0, STICKING).metrics()
     assert metrics.speed_min < 0.01
     assert len(metrics.stick_durations_s) > 10
     assert metrics.regime == 1
-
-
-def test_too_large_a_step_is_detected_and_names_dt(string, law):
-    with pytest.raises(IntegratorBlowUpError, match=r"dt = 0\.2 s"):
-        Simulator(string, law, scheme="paper", dt=0.2).run(12.6, 50.0)
 
 
 def test_bad_arguments(string, law):

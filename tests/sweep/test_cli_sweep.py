@@ -75,7 +75,7 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_result(tmp_path):
 
 @pytest.mark.parametrize(("options", "message"), [
     (["--omega", "27:6:1"], "empty or reversed"),
-    (["--omega", "6:6:1"], "empty or reversed"),
+    (["--omega", "6:5.5:1"], "empty or reversed"),
     (["--samples", "0"], "samples must be at least 1"),
     (["--scheduler", "tcp://127.0.0.1:9", "--connect-timeout", "1"],
      "cannot reach the Dask scheduler"),

@@ -20,6 +20,19 @@ An effect with ``level = "dynamic"`` acts on the string rather than the law (the
 speed driving the string); it has no law hooks and is applied by the simulation through one
 hook of its own: :meth:`Effect.simulation_inputs` names the ``Simulator.run`` inputs it sets
 from a record's channels.
+
+Synthetic records (:mod:`drillid.synth`) hide one effect in a simulated record; the effect
+tells the generator what that takes, declaratively, so the generator never asks for an effect
+by name:
+
+* :attr:`Effect.varied_channels`: record channels that must vary for the effect to leave a
+  trace (a top-drive effect needs a varying top speed);
+* :attr:`Effect.acts_on`: ``"simulation"`` (the effect is physics: simulated in the law, or
+  through :meth:`Effect.simulation_inputs` for a dynamic effect) or ``"measurement"`` (an
+  artefact of the sensors: the simulation leaves it out and :meth:`Effect.measure` applies it
+  to the recorded channels, described by :attr:`Effect.measurement_summary`);
+* :attr:`Effect.clock_parameters`: parameters that are instants of the record's clock, shifted
+  when the simulation's clock starts earlier (a warm-up before the record).
 """
 
 from __future__ import annotations
@@ -33,6 +46,7 @@ from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import casadi as ca
+import numpy as np
 
 from drillid.errors import ConfigError
 from drillid.parameters import Parameter, ParameterSet
@@ -89,6 +103,17 @@ class Effect:
     fixed
         Local names of *data-derived constants* (a reference time, a median weight on bit):
         :meth:`guess` sets them from the data and fits must hold them, never fit them.
+    varied_channels
+        Canonical record channels that must vary in a synthetic record for the effect to leave
+        a trace there.
+    acts_on
+        ``"simulation"`` or ``"measurement"``: where a synthetic record applies the effect
+        (module docstring).
+    measurement_summary
+        For ``acts_on = "measurement"``: what :meth:`measure` does to the recorded channels, in
+        a few words (written to a synthetic record's data card).
+    clock_parameters
+        Local names of parameters that are instants of the record's clock (a reference time).
     """
 
     name: ClassVar[str] = ""
@@ -99,6 +124,10 @@ class Effect:
     level: ClassVar[Literal["law", "dynamic"]] = "law"
     confounded_with: ClassVar[str] = ""
     fixed: ClassVar[tuple[str, ...]] = ()
+    varied_channels: ClassVar[tuple[str, ...]] = ()
+    acts_on: ClassVar[Literal["simulation", "measurement"]] = "simulation"
+    measurement_summary: ClassVar[str] = ""
+    clock_parameters: ClassVar[tuple[str, ...]] = ()
 
     # ------------------------------------------------------------------ names
     @classmethod
@@ -148,6 +177,19 @@ class Effect:
         """
         return {}
 
+    # ------------------------------------------------------------------ synthetic records
+    def measure(self, time: np.ndarray, channels: Mapping[str, np.ndarray],
+                p: Mapping[str, float]) -> dict[str, np.ndarray]:
+        """Measurement hook: the recorded channels, given the true ones.
+
+        Called by the synthetic generator for an effect with ``acts_on = "measurement"``, before
+        the sensor noise. ``time`` and ``channels`` (canonical names) cover the whole
+        simulation, warm-up included, so a delay can reach back before the record starts;
+        ``p`` holds the effect's values (local names). The result holds every channel of
+        ``channels``; the default records them unchanged.
+        """
+        return dict(channels)
+
     def __repr__(self) -> str:
         return f"<effect {self.name}>"
 
@@ -166,12 +208,17 @@ def register_effect(cls: type[Effect]) -> type[Effect]:
         raise ConfigError(f"an effect named {name!r} is already registered ({EFFECTS[name]})")
     if cls.level not in ("law", "dynamic"):
         raise ConfigError(f"effect {name!r}: level must be 'law' or 'dynamic'")
+    if cls.acts_on not in ("simulation", "measurement"):
+        raise ConfigError(f"effect {name!r}: acts_on must be 'simulation' or 'measurement'")
     if not cls.summary:
         raise ConfigError(f"effect {name!r} needs a one-line `summary` of its physical meaning")
     cls.prefixed_parameters()  # validates unique names
-    unknown = [n for n in cls.fixed if n not in cls.parameters]
-    if unknown:
-        raise ConfigError(f"effect {name!r}: fixed names {unknown} are not among its parameters")
+    for attribute in ("fixed", "clock_parameters"):
+        unknown = [n for n in getattr(cls, attribute) if n not in cls.parameters]
+        if unknown:
+            raise ConfigError(
+                f"effect {name!r}: {attribute} names {unknown} are not among its parameters"
+            )
     EFFECTS[name] = cls
     return cls
 

@@ -72,6 +72,8 @@ class RockDrift(Effect):
     )
     #: Data-derived constants (local names): set by guess(data), held fixed by fits.
     fixed: ClassVar[tuple[str, ...]] = ("t_ref", "t_scale")
+    #: The reference time is an instant of the record's clock.
+    clock_parameters: ClassVar[tuple[str, ...]] = ("t_ref",)
     confounded_with = (
         "identical to rock_drift_depth at a constant rate of penetration; partly confounded "
         "with wob_coupling when the weight on bit trends, and with eta's lowest frequencies on "
@@ -114,7 +116,9 @@ class RockDriftDepth(RockDrift):
         ]
     )
     fixed = ("d_ref", "d_scale")
+    clock_parameters = ()
     requires = ("depth_m",)
+    varied_channels = ("depth_m",)
     confounded_with = (
         "identical to rock_drift (time) at a constant rate of penetration; partly confounded "
         "with wob_coupling when the weight on bit trends"

@@ -37,11 +37,14 @@ value and the true value (asserted in ``tests/diagnose/test_hidden_effects.py``)
 ``tau > 0``: torque lags speed; ``tau < 0``: speed lags torque.
 
 In a simulation this hook makes the *physical* bit-rock torque respond to a delayed speed,
-which is not what a sensor lag is; synthetic records with a sensor lag therefore simulate the
-plain law and shift the recorded torque channel (see :mod:`drillid.synth`).
+which is not what a sensor lag is; the effect therefore ``acts_on`` the measurement: synthetic
+records (:mod:`drillid.synth`) simulate the plain law and :meth:`SensorLag.measure` shifts the
+recorded torque channel, exactly (interpolated), not to first order.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from drillid.model.effects.base import Effect, parameter, register_effect
 from drillid.parameters import ParameterSet
@@ -71,5 +74,13 @@ class SensorLag(Effect):
         "(tanh(beta2 a))"
     )
 
+    acts_on = "measurement"
+    measurement_summary = "torque channel delayed by lag_tau"
+
     def kinematics(self, inputs, p):
         return inputs.speed - p["tau"] * inputs.acceleration, inputs.acceleration
+
+    def measure(self, time, channels, p):
+        # The torque recorded at t is the torque at t - tau.
+        torque = channels["torque_on_bit_Nm"]
+        return {**channels, "torque_on_bit_Nm": np.interp(time - p["tau"], time, torque)}

@@ -36,6 +36,8 @@ class TopDrive(Effect):
     )
     level = "dynamic"
     requires = ("top_speed_rad_s",)
+    # A constant top speed would make the effect invisible in a synthetic record.
+    varied_channels = ("top_speed_rad_s",)
 
     def simulation_inputs(self, signals):
         return {"top_speed": signals["top_speed_rad_s"]}

@@ -63,6 +63,7 @@ class WobCoupling(Effect):
     )
     fixed: ClassVar[tuple[str, ...]] = ("reference_N",)
     requires = ("wob_N",)
+    varied_channels = ("wob_N",)
     confounded_with = (
         "a WOB that only trends over the record is partly confounded with rock_drift; the "
         "reference WOB trades off exactly with b0 and is therefore held fixed"

@@ -1,0 +1,319 @@
+"""Calibration of a measurement file: the bit-rock law, the PSD of eta and what they rest on.
+
+:func:`calibrate_file` loads a record, counts its stick-slip cycles, fits the law
+(:class:`~drillid.identify.lawfit.LawFit`) and the PSD of eta
+(:class:`~drillid.identify.psdfit.PSDFit`), and returns the pieces with a parameter file
+(:class:`~drillid.model.params_io.ModelParameters`) ready to write. ``drillid calibrate`` and the
+lab-record page (:mod:`drillid.reports.lab_calibration`) both call it; it prints nothing.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from drillid.errors import ConfigError, DataError, FitError
+
+logger = logging.getLogger(__name__)
+
+__all__ = ["calibrate_file", "count_cycles", "cycle_statistics", "json_summary",
+           "parameter_table", "psd_band_limit", "psd_metadata"]
+
+
+def count_cycles(measurements: Any) -> tuple[Any, float]:
+    """Complete stick-slip cycles of a loaded record and the stick threshold used.
+
+    The same rule as :func:`drillid.data.load_measurements` applies with ``min_cycles > 0``:
+    bit-speed flags bridged, phases and cycles from :mod:`drillid.data.preprocess`.
+    """
+    from drillid.data import fill_gaps
+    from drillid.data.preprocess import segment_cycles, segment_phases
+
+    frame, flags = measurements.frame, measurements.flags
+    # Only the bit-speed flags matter here: a top-speed glitch says nothing about the bit.
+    speed_flags = [reason for reason in flags.columns if reason.endswith(":bit_speed_rad_s")]
+    speed_valid = ~flags[speed_flags].any(axis=1).to_numpy()
+    speed = fill_gaps(frame["bit_speed_rad_s"].to_numpy(), speed_valid)
+    time = frame["time_s"].to_numpy()
+    phases = segment_phases(speed, time=time, sample_rate_hz=measurements.sample_rate_hz)
+    return segment_cycles(time, speed, phases), float(phases.threshold_rad_s)
+
+
+def cycle_statistics(cycles: Any) -> dict[str, float]:
+    """Means of the complete cycles (period, slip, stick, peak speed)."""
+    return {
+        f"mean_{column}": float(cycles[column].mean())
+        for column in ("period_s", "slip_s", "stick_s", "peak_speed_rad_s")
+    }
+
+
+def psd_band_limit(lowpass_hz: float | None) -> float | None:
+    """Upper PSD band edge imposed by a low-pass filter applied before the fit [Hz].
+
+    Half the cut-off: the zero-phase Butterworth of :func:`drillid.data.preprocess.lowpass` (4th
+    order, run twice) keeps 99 % of the power there and rolls off steeply above, which a flat
+    noise floor cannot follow. None without a filter (PSDFit's own default band applies).
+    """
+    if lowpass_hz is None:
+        return None
+    from drillid.identify.psdfit import DEFAULT_F_MAX
+
+    return min(DEFAULT_F_MAX, 0.5 * float(lowpass_hz))
+
+
+def calibrate_file(
+    data: Path,
+    *,
+    columns: str | None = None,
+    law: str = "paper",
+    effects: tuple[str, ...] = (),
+    effect_files: tuple[Path, ...] = (),
+    string: Path | None = None,
+    window: tuple[float, float] | None = None,
+    resample_hz: float | None = None,
+    lowpass_hz: float | None = None,
+    target: str = "slip",
+    uncertainty: str = "hac",
+    fixed: dict[str, float] | None = None,
+    starts: int = 4,
+    psd: bool = True,
+    min_cycles: int = 3,
+    smoothing: str | float | None = "auto",
+) -> dict[str, Any]:
+    """Load a record, fit the law and the PSD of eta; return the pieces.
+
+    The PSD of eta is fitted with a white noise floor (:class:`~drillid.identify.psdfit.PSDFit`).
+    Only its eta part is written as the parameter file's ``[psd]`` (what simulations use); the
+    floor is recorded in the metadata (``torque_noise_Nm``, ``psd_noise_*``).
+
+    Parameters
+    ----------
+    data
+        Measurement file (or data card) readable by :func:`drillid.data.load_measurements`.
+    columns
+        Column mapping ``key=source[:unit],...``; None for the standard column names.
+    law, effects, effect_files
+        Starting structure (``"paper"`` or ``"base"``), extra effects by registry name, and
+        Python files that register user effects (loaded first).
+    string
+        String description the parameters are meant for (recorded in the parameter file).
+    window, resample_hz, lowpass_hz, smoothing
+        Data preparation: time window [s], uniform resampling [Hz], zero-phase low-pass [Hz],
+        speed smoothing (``"auto"``, None or a window in seconds).
+    target, uncertainty, fixed, starts
+        Passed to :class:`~drillid.identify.lawfit.LawFit`.
+    psd
+        Also fit the PSD of eta.
+    min_cycles
+        Complete stick-slip cycles needed for the cycle-based outputs (the cycle statistics in
+        the summary; the mean cycle of ``target="mean_cycle"``). With fewer, the slip-sample
+        fit still runs (it needs no cycles) and a warning says the cycle-based outputs are
+        skipped; ``target="mean_cycle"`` with too few cycles is an error.
+
+    Returns
+    -------
+    dict
+        ``measurements``, ``fit`` (the fitted LawFit), ``psd_fit`` (or None), ``psd_error``
+        (why the PSD fit was skipped, or None), ``parameters`` (ModelParameters to write),
+        ``summary`` (the fit's summary with warnings and cycles), ``cycles`` and ``warnings``.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown law or effect, or a negative ``min_cycles``.
+    DataError
+        For a record that cannot be loaded, or ``target="mean_cycle"`` without cycles.
+    """
+    from drillid import __version__
+    from drillid.data import load_measurements
+    from drillid.identify.lawfit import LawFit
+    from drillid.identify.psdfit import PSDFit
+    from drillid.model.effects import load_effect_file
+    from drillid.model.law import BitRockLaw
+    from drillid.model.params_io import ModelParameters
+
+    for path in effect_files:
+        load_effect_file(path)
+    structure = BitRockLaw.named(law, effects)  # clear errors for unknown law or effect
+    if min_cycles < 0:
+        raise ConfigError(f"min_cycles must be >= 0, got {min_cycles}")
+    # Cycles are counted here rather than required by the loader: the slip-sample fit needs
+    # none, so too few of them only skips what is computed from cycles.
+    measurements = load_measurements(data, columns, time_window=window, resample_hz=resample_hz,
+                                     nan_policy="mask", min_cycles=0)
+    warnings: list[str] = []
+    cycles, threshold = count_cycles(measurements)
+    cycle_summary: dict[str, Any] = {"n_cycles": len(cycles), "min_cycles": min_cycles,
+                                     "stick_threshold_rad_s": threshold}
+    if len(cycles) < max(min_cycles, 1):
+        if target == "mean_cycle":
+            raise DataError(
+                f"--target mean_cycle averages complete stick-slip cycles, but the record has "
+                f"{len(cycles)} (stick threshold {threshold:.3g} rad/s; --min-cycles "
+                f"{min_cycles}); use --target slip (the default), which fits the slip samples "
+                "and needs no cycles, or a longer record or time window"
+            )
+        message = (
+            f"only {len(cycles)} complete stick-slip cycle(s) (stick threshold "
+            f"{threshold:.3g} rad/s, --min-cycles {min_cycles}): cycle-based outputs (mean "
+            "cycle, cycle statistics) skipped; the law is fitted on the slip samples, which "
+            "needs no cycles"
+        )
+        warnings.append(message)
+        cycle_summary["skipped"] = message
+        logger.warning(message)
+    else:
+        cycle_summary.update(cycle_statistics(cycles))
+    fit = LawFit(structure, fixed=fixed, starts=starts, target=target, uncertainty=uncertainty,
+                 lowpass_hz=lowpass_hz, smoothing=smoothing).fit(measurements)
+    psd_fit, psd_error = None, None
+    if psd:
+        # eta is defined only where the law sets the torque (slip); PSDFit bridges stick gaps
+        # by linear interpolation so that Welch sees a uniform series (lowers the PSD a little
+        # at frequencies above 1 / stick duration; see docs/calibration.md) and corrects the
+        # noise level for them. The law torque turns the noise floor into N m.
+        used = fit.data_.used
+        torque_law = fit.predict()
+        usable_torque = bool(np.all(np.isfinite(torque_law[used])) and np.all(torque_law[used]))
+        try:
+            psd_fit = PSDFit(f_max=psd_band_limit(lowpass_hz)).fit_series(
+                fit.eta(), measurements.sample_rate_hz, valid=used,
+                torque_law=torque_law if usable_torque else None,
+            )
+        except (DataError, FitError) as error:
+            psd_error = str(error)
+            logger.warning("PSD fit skipped: %s", error)
+        else:
+            warnings += [f"PSD fit: {warning}" for warning in psd_fit.warnings_]
+    summary = fit.summary()
+    summary["warnings"] = [*warnings, *summary["warnings"]]
+    summary["cycles"] = cycle_summary
+    metadata = {
+        "description": f"drillid calibrate on {Path(data).name} ({structure.label}, "
+                       f"target {target}, {uncertainty} standard errors)",
+        "data_file": str(measurements.source),
+        "data_sha256": measurements.sha256,
+        "drillid_version": __version__,
+        "time_window_s": list(window) if window else "whole record",
+        "lowpass_hz": lowpass_hz if lowpass_hz is not None else "none",
+        "smoothing": fit.smoothing_.describe(),
+        "smoothing_window_s": (fit.smoothing_.window_s if fit.smoothing_.window_s is not None
+                               else "none"),
+        "fit_rmse_Nm": summary["fit_rmse_Nm"],
+        "n_samples_used": summary["n_samples_used"],
+        "n_samples_masked": summary["n_samples_masked"],
+        "n_cycles": len(cycles),
+        "ipopt_status": summary["ipopt_status"],
+        "uncertainty": summary["uncertainty"],
+        "fixed": sorted(summary["fixed"]),
+        "warnings": summary["warnings"],
+    }
+    if psd_fit is not None:
+        metadata.update(psd_metadata(psd_fit))
+    if psd_error is not None:
+        metadata["psd_error"] = psd_error
+    sources = {name: ("fixed (not fitted)" if name in summary["fixed"]
+                      else f"drillid calibrate on {Path(data).name}")
+               for name in structure.parameters.names}
+    string_table = {"file": str(string)} if string is not None else {}
+    parameters = ModelParameters(
+        law=structure, values=fit.params_,
+        std_errors={k: v for k, v in fit.std_errors_.items() if not math.isnan(v)},
+        # The eta part only: the white noise floor is the sensor's, not the bit's.
+        psd=psd_fit.model_ if psd_fit is not None else None, sources=sources,
+        metadata=metadata, string=string_table,
+    )
+    return {"measurements": measurements, "fit": fit, "psd_fit": psd_fit,
+            "psd_error": psd_error, "parameters": parameters, "summary": summary,
+            "cycles": cycles, "warnings": warnings}
+
+
+def psd_metadata(psd_fit: Any) -> dict[str, Any]:
+    """Flat ``[source]`` entries of the PSD fit (TOML has no null: absent values are left out)."""
+    entries: dict[str, Any] = {
+        "psd_r2_loglog": psd_fit.r2_loglog_,
+        "psd_std_errors": dict(psd_fit.std_errors_),
+        "psd_band_hz": list(psd_fit.band_),
+        "psd_band_note": psd_fit.band_note_,
+        "psd_is": "eta part only (Eq. 15); the white noise floor below is not in [psd]",
+        "psd_noise_psd_per_Hz": psd_fit.noise_psd_,
+        "psd_noise_at_lower_bound": bool(psd_fit.noise_at_bound_),
+        "psd_noise_std_eta": psd_fit.noise_std_,
+    }
+    if psd_fit.noise_std_Nm_ is not None:
+        entries["torque_noise_Nm"] = psd_fit.noise_std_Nm_
+        entries["psd_torque_level_Nm"] = psd_fit.torque_level_Nm_
+    return entries
+
+
+def json_summary(result: dict[str, Any]) -> dict[str, Any]:
+    """The JSON summary written by ``--json``.
+
+    ``psd`` is :meth:`PSDFit.summary` (eta part in ``parameters``/``std_errors``, the white
+    floor in ``noise``) plus ``torque_noise_Nm``; ``cycles`` counts the complete stick-slip
+    cycles (with their mean statistics, or ``skipped`` and the reason); ``warnings`` lists
+    the calibration's warnings, the skip of cycle-based outputs among them.
+    """
+    summary = dict(result["summary"])
+    measurements = result["measurements"]
+    summary["data_file"] = str(measurements.source)
+    summary["data_sha256"] = measurements.sha256
+    psd_fit = result["psd_fit"]
+    if psd_fit is not None:
+        summary["psd"] = psd_fit.summary()
+        summary["psd"]["torque_noise_Nm"] = psd_fit.noise_std_Nm_
+    else:
+        summary["psd"] = {"error": result["psd_error"]}
+    return summary
+
+
+def parameter_table(result: dict[str, Any]) -> str:
+    """Markdown table of parameters, units, values, standard errors and fit metrics."""
+    fit = result["fit"]
+    law = fit.law_
+    lines = ["| parameter | unit | value | std. error | note |", "| --- | --- | --- | --- | --- |"]
+    for parameter in law.parameters:
+        name = parameter.name
+        error = fit.std_errors_.get(name, math.nan)
+        note = "fixed" if name in fit.fixed_ else ""
+        if name in getattr(fit, "on_bounds_", {}):
+            note = f"on its {fit.on_bounds_[name]} bound"
+        error_text = "-" if math.isnan(error) else f"{error:.4g}"
+        lines.append(f"| {name} | {parameter.unit} | {fit.params_[name]:.6g} | {error_text} | "
+                     f"{note} |")
+    psd_fit = result["psd_fit"]
+    if psd_fit is not None:
+        for name, value in psd_fit.params_.items():
+            lines.append(f"| {name} (PSD) | | {value:.4g} | {psd_fit.std_errors_[name]:.3g} | |")
+        note = "at its lower bound: no floor detected" if psd_fit.noise_at_bound_ else (
+            "sensor noise; not part of the eta PSD")
+        lines.append(f"| noise floor (PSD) | 1/Hz | {psd_fit.noise_psd_:.3g} | "
+                     f"{psd_fit.noise_psd_std_error_:.3g} | {note} |")
+        if psd_fit.noise_std_Nm_ is not None:
+            lines.append(f"| torque noise | N m | {psd_fit.noise_std_Nm_:.3g} | | white, "
+                         "equivalent at the sample rate |")
+    lines += [
+        "",
+        "| metric | value |",
+        "| --- | --- |",
+        f"| fit RMSE [N m] | {fit.fit_rmse_Nm_:.4g} |",
+        f"| preprocessing | {fit.smoothing_.describe()} |",
+        "| fit coordinates | " + ", ".join(
+            f"{name} = {value:.4g} +/- {fit.fit_std_errors_[name]:.2g}"
+            for name, value in fit.fit_values_.items()) + " |",
+        f"| condition number (fit coordinates) | {fit.condition_number_:.3g} |",
+        f"| samples used / masked | {fit.n_samples_used_} / {fit.n_samples_masked_} |",
+        f"| Ipopt status | {fit.ipopt_status_} |",
+        f"| uncertainty | {fit.uncertainty_.method}, bandwidth {fit.uncertainty_.bandwidth} "
+        f"samples, about {fit.uncertainty_.n_effective:.0f} independent samples |",
+    ]
+    if psd_fit is not None:
+        lines.append(f"| PSD fit R2 (log-log) | {psd_fit.r2_loglog_:.3f} |")
+        lines.append(f"| PSD band [Hz] | {psd_fit.band_[0]:.3g}-{psd_fit.band_[1]:.3g} |")
+    for warning in [*result.get("warnings", []), *fit.warnings_]:
+        lines.append(f"| warning | {warning} |")
+    return "\n".join(lines)

@@ -1,0 +1,118 @@
+"""The compiled driver against its Python transcription, on a normal run and on failures.
+
+The library runs one integrator loop, ``driver.c``. ``reference_loop.py`` transcribes it in
+Python over the same CasADi kernels; both are run through ``Simulator.run`` (the transcription
+in place of the driver call), so trajectories, statistics, the exception and the step it names
+are compared as a user sees them.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from drillid.errors import CompileError, IntegratorBlowUpError
+from drillid.model.effects.base import Effect, parameter
+from drillid.model.law import BitRockLaw
+from drillid.model.string import StringDescription
+from drillid.parameters import ParameterSet
+from drillid.resources import FIELD_STRING, resource_path
+from drillid.simulate.runner import Simulator
+from tests.simulate import reference_loop
+
+PAPER = dict(b0=-3478.0, b1=938.0, b2=2.56, b3=0.38, b4=0.78, b5=1.1, beta1=0.14, beta2=10.6)
+STICKING = dict(PAPER, b3=1.0, b5=1.5)  # sticks (test case only; see test_integrator.py)
+SOURCE = "test case only"
+
+
+class Runaway(Effect):
+    """A driving torque that grows in time: the bit speeds up without bound."""
+
+    name = "test_runaway"
+    summary = "test only: a driving torque growing in time"
+    parameters = ParameterSet.of(
+        [parameter("rate", "N m/s", 2.0e5, 0.0, 1.0e9, SOURCE, "growth of the driving torque")])
+
+    def extra_torque(self, inputs, p):
+        return -p["rate"] * inputs.time
+
+
+class Singular(Effect):
+    """A torque with no real value after ``t_end``: sqrt(t_end - t) is NaN there."""
+
+    name = "test_singular"
+    summary = "test only: a torque term without a value after t_end"
+    parameters = ParameterSet.of(
+        [parameter("t_end", "s", 1.0025, -10.0, 1.0e3, SOURCE, "time after which it is NaN")])
+
+    def extra_torque(self, inputs, p):
+        return 10.0 * ca.sqrt(p["t_end"] - inputs.time)
+
+
+@pytest.fixture(scope="module")
+def string() -> StringDescription:
+    return StringDescription.from_toml(resource_path(FIELD_STRING))
+
+
+def both(simulator: Simulator, run, monkeypatch: pytest.MonkeyPatch):
+    """``run(simulator)`` through the driver, then through the Python transcription."""
+    outcomes = []
+    for transcription in (False, True):
+        if transcription:
+            monkeypatch.setattr(simulator, "_integrate",
+                                lambda plan: reference_loop.integrate(simulator.kernels, plan))
+        try:
+            outcomes.append(run(simulator))
+        except IntegratorBlowUpError as error:
+            outcomes.append(error)
+    monkeypatch.undo()
+    return outcomes
+
+
+def test_a_sticking_run_agrees_step_for_step(string, monkeypatch):
+    simulator = Simulator(string, BitRockLaw.named("paper"))
+    compiled, transcribed = both(simulator, lambda s: s.run(6.0, 40.0, STICKING), monkeypatch)
+    assert compiled.metrics(steady_from=0.0).speed_min < 0.01  # the bit sticks: kinks met
+    np.testing.assert_allclose(compiled.data, transcribed.data, rtol=1e-9, atol=1e-9)
+    for key in ("residual_evaluations", "max_evaluations_in_step", "failed_steps", "steps"):
+        assert compiled.stats[key] == transcribed.stats[key], key
+
+
+def test_a_speed_blow_up_is_reported_at_the_same_step(string, monkeypatch):
+    law = BitRockLaw.named("paper", [Runaway()])
+    simulator = Simulator(string, law)
+    compiled, transcribed = both(simulator, lambda s: s.run(12.6, 60.0), monkeypatch)
+    assert isinstance(compiled, IntegratorBlowUpError)
+    assert str(compiled) == str(transcribed)
+    step = int(str(compiled).split("(step ")[1].split(")")[0])
+    # The bit cannot exceed 50 Omega + 100 rad/s before the driving torque has grown past the
+    # string's strongest restoring torque: well after the start, well before the end.
+    assert 100 < step < 60.0 / simulator.dt
+    assert "blew up" in str(compiled) and "dt = 0.005 s" in str(compiled)
+
+
+@pytest.mark.parametrize(("t_end", "initial"), [(1.0025, False), (-1.0, True)])
+def test_a_non_finite_residual_is_reported_at_the_step_it_appears(string, monkeypatch, t_end,
+                                                                  initial):
+    """sqrt(t_end - t) has no value once t > t_end: the first step past it, n > t_end / dt,
+    or the initial state (step 0) when t_end is negative."""
+    law = BitRockLaw.named("paper", [Singular()])
+    simulator = Simulator(string, law)
+    values = {"test_singular_t_end": t_end}
+    compiled, transcribed = both(simulator, lambda s: s.run(12.6, 5.0, values), monkeypatch)
+    assert isinstance(compiled, IntegratorBlowUpError)
+    assert str(compiled) == str(transcribed)
+    expected = 0 if initial else math.floor(t_end / simulator.dt) + 1
+    assert f"(step {expected}" in str(compiled)
+    assert ("the initial state" in str(compiled)) == initial
+    assert "non-finite torque" in str(compiled) and "check the law parameters" in str(compiled)
+
+
+def test_without_a_compiler_the_error_names_the_fix(string, monkeypatch):
+    monkeypatch.setenv("CC", "/nonexistent/cc")
+    with pytest.raises(CompileError, match="no C compiler found") as caught:
+        Simulator(string, BitRockLaw.named("paper")).run(12.6, 2.0)
+    assert "install" in str(caught.value).lower() and "CC" in str(caught.value)
