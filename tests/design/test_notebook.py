@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import jupytext
+import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 FOLDER = ROOT / "docs" / "notebooks"
@@ -31,6 +32,7 @@ def test_notebook_reads_one_environment_variable():
     assert "calibration/" not in source.replace("`calibration/`", "")
 
 
+@pytest.mark.slow
 def test_notebook_runs_from_its_folder_at_testing_size(tmp_path):
     environment = {k: v for k, v in os.environ.items() if k not in RETIRED}
     environment.update(DRILLID_NOTEBOOK_TESTING="1", TMPDIR=str(tmp_path), MPLBACKEND="Agg")

@@ -127,6 +127,7 @@ def test_design_vector_finds_the_analytic_optimum_and_names_active_constraints()
     assert study.verification_["samples"] == 200
 
 
+@pytest.mark.slow
 def test_brute_force_grid_agrees_with_the_search_on_the_real_model():
     """Paper's law, short runs: the search's safe-set boundary lies inside the bracket a
     full grid at the same resolution gives, using the same realizations."""

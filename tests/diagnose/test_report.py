@@ -119,6 +119,7 @@ def test_bad_inputs_give_clear_errors(diagnosis: Diagnosis, tmp_path: Path) -> N
     assert not (tmp_path / "never.png").exists()
 
 
+@pytest.mark.slow
 def test_auto_report_has_steps_and_final_figures(frame, tmp_path: Path) -> None:
     auto = AutoDiagnosis("paper", effects=EFFECTS, n_folds=3).fit(frame)
     assert auto.added_ == ["stiction"]
@@ -135,6 +136,7 @@ def test_auto_report_has_steps_and_final_figures(frame, tmp_path: Path) -> None:
     assert auto.diagnoses_[-1].baseline_["cv_rmse_Nm"] == auto.steps_[-1].cv_rmse_Nm
 
 
+@pytest.mark.slow
 def test_cli_diagnose_writes_the_report(frame, tmp_path: Path) -> None:
     record = tmp_path / "record.csv"
     frame.to_csv(record, index=False)
