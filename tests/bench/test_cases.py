@@ -1,0 +1,60 @@
+"""Every benchmark case runs at its quick size and reports what it promises.
+
+Timings depend on the machine, so only what does not is asserted: the table's shape, and the
+accuracy rows each case exists to show (a benchmark that is fast because it computed the wrong
+thing must fail here).
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+
+import pytest
+
+from drillid.bench import CASES
+
+ROW_KEYS = {"metric", "value", "unit", "target", "ok"}
+
+
+def run_case(name: str) -> dict:
+    module, function = CASES[name].split(":")
+    result = getattr(importlib.import_module(module), function)(quick=True)
+    assert result["rows"], f"{name} reports no rows"
+    for row in result["rows"]:
+        assert ROW_KEYS <= set(row), f"{name}: row {row} lacks {ROW_KEYS - set(row)}"
+    return result
+
+
+def row(result: dict, starts: str) -> dict:
+    matches = [r for r in result["rows"] if r["metric"].startswith(starts)]
+    assert len(matches) == 1, f"no single row starting {starts!r}"
+    return matches[0]
+
+
+def test_lawfit_case_fits_the_law_within_its_target() -> None:
+    result = run_case("LAWFIT")
+    assert row(result, "Ipopt status")["value"] == "Solve_Succeeded"
+    curve = row(result, "law curve error")
+    assert curve["ok"] and 0 < curve["value"] <= 1.0
+
+
+def test_sweep_case_measures_positive_costs_in_one_run() -> None:
+    result = run_case("B2")
+    for starts in ("throughput", "sub-sweep 12 x 500 s, 1 worker", "scaling 1 -> 2 workers",
+                   "peak memory"):
+        value = float(row(result, starts)["value"])
+        assert math.isfinite(value) and value > 0, starts
+
+
+def test_diagnose_case_names_the_hidden_stiction() -> None:
+    result = run_case("DIAGNOSE")
+    assert result["verdict"] == "stiction"
+
+
+@pytest.mark.slow
+def test_defaults_case_default_fit_within_one_percent_on_every_twin() -> None:
+    result = run_case("DEFAULTS")
+    defaults = [r for r in result["rows"] if "default fit" in r["metric"]]
+    assert len(defaults) == 6
+    assert all(r["ok"] and r["value"] <= 1.0 for r in defaults), defaults
