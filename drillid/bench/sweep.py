@@ -4,8 +4,10 @@ Rows: 2000-s stochastic realizations per second per core (CPU time of a serial l
 process, so other load on the machine does not distort it), a measured sub-sweep with the local
 pool on 1 and 2 workers (wall time; their ratio is the scaling), the paper's full study
 (22 speeds x 500 samples x 2000 s) projected from the 2-worker sub-sweep (its work rate plus
-its measured start-up and summary time), and the peak
-resident memory of the benchmark process plus its workers. The load average is reported
+its measured start-up and summary time), the same sub-sweep on a Dask LocalCluster of 2 worker
+processes (1 thread each; realizations per second per worker beside the local pool's, and their
+ratio: the cost of sending tasks through a scheduler, as on a cluster of several machines), and
+the peak resident memory of the benchmark process plus its workers. The load average is reported
 because wall-time ratios are only meaningful on an otherwise idle machine.
 """
 
@@ -22,8 +24,8 @@ from drillid.model.gaussian import realization_seed
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
-from drillid.sweep.executors import LocalExecutor, available_cores
-from drillid.sweep.plan import SweepConfig, make_tasks, omega_grid
+from drillid.sweep.executors import DaskExecutor, LocalExecutor, available_cores
+from drillid.sweep.plan import SimulationSpec, SweepConfig, Task, make_tasks, omega_grid
 from drillid.sweep.run import run_sweep
 
 logger = logging.getLogger(__name__)
@@ -49,6 +51,25 @@ def _peak_memory_mb(workers: int) -> float:
     own = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     child = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
     return (own + workers * child) / 1024.0
+
+
+def _dask_work(spec: SimulationSpec, tasks: list[Task], warm: list[Task], workers: int
+               ) -> tuple[float, list[dict]]:
+    """Wall time of ``tasks`` on a Dask LocalCluster of ``workers`` processes, warmed first."""
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster:
+        executor = DaskExecutor(cluster.scheduler_address).connect()
+        try:
+            executor.start(spec)  # every worker loads its kernels before the clock starts
+            for _ in executor.map_unordered(spec, warm):
+                pass
+            started = time.perf_counter()
+            rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
+            return time.perf_counter() - started, rows
+        finally:
+            executor.close()
 
 
 def run(quick: bool = False) -> dict:
@@ -94,6 +115,11 @@ def run(quick: bool = False) -> dict:
         failed = sum(row["status"] != "ok" for row in rows)
         if failed:
             logger.warning("%d realizations failed in the B2 sub-sweep", failed)
+    # The same sub-sweep on a Dask cluster, measured the same way (work phase of warm workers).
+    dask_work, dask_rows = _dask_work(spec, tasks, make_tasks(sub, [(0, 0)] * 4, 1), 2)
+    failed = sum(row["status"] != "ok" for row in dask_rows)
+    if failed:
+        logger.warning("%d realizations failed in the B2 Dask sub-sweep", failed)
     # The same sub-sweep end to end through `run_sweep` (pool start, store, summary).
     with tempfile.TemporaryDirectory(prefix="drillid-b2-") as folder:
         started = time.perf_counter()
@@ -104,6 +130,9 @@ def run(quick: bool = False) -> dict:
     rate_two = realizations * duration / 2000.0 / work[2]
     overhead = max(end_to_end - work[2], 0.0)
     projected = FULL_STUDY_REALIZATIONS / rate_two + overhead
+    local_per_worker = rate_two / 2
+    dask_per_worker = realizations * duration / 2000.0 / dask_work / 2
+    dask_ratio = dask_per_worker / local_per_worker
     memory = _peak_memory_mb(2)
     load_end = os.getloadavg()[0]
     rows = [
@@ -120,6 +149,12 @@ def run(quick: bool = False) -> dict:
          "value": end_to_end, "unit": "s", "target": "-", "ok": True},
         {"metric": "scaling 1 -> 2 workers", "value": scaling, "unit": "x",
          "target": f">= {SCALING_TARGET}", "ok": scaling >= SCALING_TARGET},
+        {"metric": "local pool, 2 workers: 2000-s realizations / s / worker",
+         "value": local_per_worker, "unit": "1/s", "target": "-", "ok": True},
+        {"metric": "Dask LocalCluster, 2 workers: 2000-s realizations / s / worker",
+         "value": dask_per_worker, "unit": "1/s", "target": "-", "ok": True},
+        {"metric": "Dask / local pool throughput per worker", "value": dask_ratio,
+         "unit": "x", "target": "~1", "ok": True},
         {"metric": "full study projected (22 x 500 x 2000 s, 2 workers)", "value": projected,
          "unit": "s", "target": "<= 900", "ok": projected <= FULL_STUDY_TARGET_S},
         {"metric": "peak memory (process + 2 workers)", "value": memory, "unit": "MB",
@@ -128,5 +163,5 @@ def run(quick: bool = False) -> dict:
          "unit": "-", "target": f"< {available_cores()} for timing", "ok": True},
     ]
     return {"rows": rows, "quick": quick, "duration_s": duration, "sub_sweep_speeds": grid,
-            "sub_sweep_samples": samples, "work_s": work,
+            "sub_sweep_samples": samples, "work_s": work, "dask_work_s": dask_work,
             "end_to_end_s": end_to_end, "start_up_s": overhead, "cores": available_cores()}

@@ -13,6 +13,7 @@ Cache folder: :func:`drillid.toolchain.kernel_cache_dir`.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import hashlib
 import logging
 import os
@@ -21,6 +22,8 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -107,26 +110,14 @@ def compile_kernels(kernels: Kernels) -> CompiledKernels:
     library_path = folder / f"drillid_{key}.so"
     cached = library_path.exists()
     if not cached:
-        with tempfile.TemporaryDirectory(dir=folder) as build:
-            build_path = Path(build)
-            (build_path / "drillid_kernels.c").write_text(source)
-            (build_path / "driver.c").write_text(driver)
-            output = build_path / "library.so"
-            command = [*shlex.split(compiler), *CFLAGS, "driver.c", "-o", str(output), "-lm"]
-            try:
-                completed = subprocess.run(
-                    command, cwd=build_path, capture_output=True, text=True, timeout=600
-                )
-            except (OSError, subprocess.TimeoutExpired) as error:
-                raise CompileError(f"running the C compiler {compiler!r} failed: {error}") from None
-            if completed.returncode != 0:
-                raise CompileError(
-                    f"the C compiler failed ({' '.join(command)}):\n{completed.stderr[-2000:]}"
-                )
-            # Atomic: parallel workers may build the same library at once.
-            os.replace(output, library_path)
-        logger.info("compiled kernels %s in %.2f s", library_path.name,
-                    time.perf_counter() - started)
+        # One build per machine: the workers of one host wait for the first one's library
+        # instead of each compiling it again (the rename keeps the file whole either way).
+        with _build_lock(folder / f"drillid_{key}.lock"):
+            cached = library_path.exists()
+            if not cached:
+                _build_library(source, driver, compiler, library_path)
+                logger.info("compiled kernels %s in %.2f s", library_path.name,
+                            time.perf_counter() - started)
     try:
         library = ctypes.CDLL(str(library_path))
     except OSError as error:
@@ -138,6 +129,40 @@ def compile_kernels(kernels: Kernels) -> CompiledKernels:
     )
     _loaded[key] = compiled
     return compiled
+
+
+def _build_library(source: str, driver: str, compiler: str, library_path: Path) -> None:
+    """Compile ``driver`` (which includes ``source``) into ``library_path``."""
+    with tempfile.TemporaryDirectory(dir=library_path.parent) as build:
+        build_path = Path(build)
+        (build_path / "drillid_kernels.c").write_text(source)
+        (build_path / "driver.c").write_text(driver)
+        output = build_path / "library.so"
+        command = [*shlex.split(compiler), *CFLAGS, "driver.c", "-o", str(output), "-lm"]
+        try:
+            completed = subprocess.run(
+                command, cwd=build_path, capture_output=True, text=True, timeout=600
+            )
+        except (OSError, subprocess.TimeoutExpired) as error:
+            raise CompileError(f"running the C compiler {compiler!r} failed: {error}") from None
+        if completed.returncode != 0:
+            raise CompileError(
+                f"the C compiler failed ({' '.join(command)}):\n{completed.stderr[-2000:]}"
+            )
+        # Atomic: a process loading the library (on this machine or, with a shared cache
+        # folder, another one) sees either no file or the complete one.
+        os.replace(output, library_path)
+
+
+@contextmanager
+def _build_lock(path: Path) -> Iterator[None]:
+    """Hold an exclusive lock on ``path`` (flock: released by the kernel if the process dies)."""
+    with open(path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
 
 
 def clear_loaded() -> None:

@@ -7,6 +7,11 @@ yields finished batches as they complete, in any order. A worker builds one
 the on-disk cache) the first time it sees a configuration and reuses it for every later task.
 Since each realization's seed is fixed by its (Omega, sample) position, the rows do not depend
 on the executor, the number of workers or the task size, bit for bit.
+
+On a Dask cluster the executor first warms every connected worker (:func:`warm_worker`, run
+through ``Client.run``): the worker compiles the kernels, or loads them from its machine's cache,
+before any task arrives, and reports how (:attr:`DaskExecutor.build_info`). The compiler holds a
+lock per library, so the workers of one machine compile it once between them.
 """
 
 from __future__ import annotations
@@ -14,13 +19,15 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import socket
 import threading
+import time
 from collections.abc import Iterator, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
-from drillid.errors import SweepError
+from drillid.errors import DrillidError, SweepError
 from drillid.model.gaussian import realization_seed
 from drillid.simulate.stochastic import StochasticSimulator
 from drillid.sweep.plan import SimulationSpec, Task, seed_label
@@ -34,6 +41,7 @@ __all__ = [
     "SerialExecutor",
     "available_cores",
     "run_task",
+    "warm_worker",
 ]
 
 # One simulator per (thread, configuration): Dask runs several tasks at once in threads of one
@@ -71,6 +79,29 @@ def run_task(spec: SimulationSpec, task: Task) -> tuple[int, list[dict[str, Any]
                    seed=seed_label(spec.root_seed, omega_index, sample))
         rows.append(row)
     return task.task_id, rows
+
+
+def warm_worker(spec: SimulationSpec) -> dict[str, Any]:
+    """Build the calling process's simulator for ``spec`` and load its compiled kernels.
+
+    Returns
+    -------
+    dict
+        ``host``, ``pid``, ``compiled`` (True when this process ran the C compiler, False when
+        it loaded the library from its machine's cache), ``seconds`` (wall time of this call),
+        ``library`` (file name, the same on every machine for one kernel structure) and
+        ``cache_dir`` (the folder holding it, :func:`drillid.toolchain.kernel_cache_dir`).
+    """
+    started = time.perf_counter()
+    compiled = worker_simulator(spec).simulator.compiled
+    return {
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+        "compiled": not compiled.cached,
+        "seconds": time.perf_counter() - started,
+        "library": compiled.path.name,
+        "cache_dir": str(compiled.path.parent),
+    }
 
 
 def _initialize_worker(spec: SimulationSpec) -> None:
@@ -170,12 +201,24 @@ class LocalExecutor:
 class DaskExecutor:
     """Send tasks to a Dask distributed scheduler (``dask.distributed.Client(address)``).
 
+    The client (this process) writes the results: each finished task comes back here and is
+    stored at once, so only the machine running ``drillid sweep`` needs the results folder. A
+    worker lost mid-sweep is replaced by Dask and its tasks are run again elsewhere; a task that
+    kills workers repeatedly, or a lost scheduler, stops the sweep with a :class:`SweepError`
+    saying that the same command resumes it.
+
     Parameters
     ----------
     address
         Scheduler address, e.g. ``tcp://10.0.0.5:8786``.
     timeout
         Seconds to wait for the connection before giving up with a :class:`SweepError`.
+
+    Attributes
+    ----------
+    build_info
+        One entry per worker warmed by :meth:`warm` (see :func:`warm_worker`, plus ``worker``,
+        its address); ``None`` before the first warm-up.
     """
 
     name = "dask"
@@ -187,6 +230,7 @@ class DaskExecutor:
         self.timeout = float(timeout)
         self.client: Any = None
         self.workers = 0
+        self.build_info: list[dict[str, Any]] | None = None
 
     def connect(self) -> DaskExecutor:
         """Connect now (a sweep connects before it writes anything)."""
@@ -203,30 +247,102 @@ class DaskExecutor:
                 f"({type(error).__name__}: {error}); check the address and that "
                 "`dask scheduler` is running, or drop --scheduler to use the local pool"
             ) from None
-        threads = self.client.nthreads()
-        self.workers = max(sum(threads.values()), 1)
+        self._count_workers()
         logger.info("connected to %s: %d worker threads", self.address, self.workers)
         return self
+
+    def _count_workers(self) -> None:
+        threads = self.client.nthreads()
+        if not threads:
+            logger.warning("no Dask worker is connected to %s yet; tasks wait until one joins "
+                           "(start `dask worker %s --nthreads 1` on the compute machines)",
+                           self.address, self.address)
+        self.workers = max(sum(threads.values()), 1)
 
     def start(self, spec: SimulationSpec) -> None:
         if self.client is None:
             self.connect()
+        self.warm(spec)
+
+    def warm(self, spec: SimulationSpec) -> list[dict[str, Any]]:
+        """Compile or load the kernels of ``spec`` on every connected worker, before any task.
+
+        Returns (and keeps in :attr:`build_info`) one entry per worker. Workers that join later
+        build theirs with their first task.
+
+        Raises
+        ------
+        SweepError
+            When a worker cannot build the kernels (no C compiler there, a different drillid):
+            every task sent to it would fail the same way, so nothing is started.
+        """
+        if self.client is None:
+            self.connect()
+        # Client.run reaches each worker process once, whatever its number of threads; the
+        # library it loads is shared by the process's threads (each builds its own light
+        # simulator around it on its first task).
+        replies = self.client.run(warm_worker, spec, on_error="return")
+        info, problems = [], []
+        for address, reply in sorted(replies.items()):
+            if isinstance(reply, DrillidError):
+                problems.append(f"{address}: {reply}")
+            elif isinstance(reply, BaseException):
+                # Typically a worker leaving during the warm-up; Dask reschedules around it.
+                logger.warning("warm-up of worker %s failed (%s: %s); it builds its kernels "
+                               "with its first task instead", address, type(reply).__name__,
+                               reply)
+            else:
+                info.append({"worker": address, **reply})
+        if problems:
+            raise SweepError("the kernels could not be built on every Dask worker (each needs "
+                             "the same drillid version and a C compiler, or a populated "
+                             "DRILLID_CACHE_DIR): " + "; ".join(problems))
+        self._count_workers()
+        self.build_info = info
+        hosts = {entry["host"] for entry in info}
+        compiled_on = sorted({entry["host"] for entry in info if entry["compiled"]})
+        logger.info("kernels %s ready on %d workers on %d machines: compiled by %d (on %s), "
+                    "loaded from the cache by %d", info[0]["library"] if info else "-",
+                    len(info), len(hosts), sum(entry["compiled"] for entry in info),
+                    ", ".join(compiled_on) or "none",
+                    sum(not entry["compiled"] for entry in info))
+        return info
 
     def map_unordered(self, spec: SimulationSpec, tasks: Sequence[Task]
                       ) -> Iterator[tuple[int, list[dict[str, Any]]]]:
-        from dask.distributed import as_completed
+        from dask.distributed import KilledWorker, as_completed
 
         if self.client is None:
             self.connect()
-        # Ship the configuration once; tasks refer to it.
+        if self.build_info is None:
+            self.warm(spec)
+        # Ship the configuration once; tasks refer to it. Every task is submitted at once so
+        # that workers joining later get work; each result is released as soon as it is read.
         [spec_future] = self.client.scatter([spec], broadcast=True, hash=False)
-        futures = [self.client.submit(run_task, spec_future, task, pure=False) for task in tasks]
+        futures = {self.client.submit(run_task, spec_future, task, pure=False): task
+                   for task in tasks}
         try:
-            for future in as_completed(futures):
-                yield future.result()
+            for future in as_completed(list(futures)):
+                task = futures.pop(future)
+                try:
+                    result = future.result()
+                except KilledWorker as error:
+                    raise SweepError(
+                        f"task {task.task_id} was running on Dask workers that died each time "
+                        f"({error}): a crash or out of memory; the results stored so far are "
+                        "kept: fix the workers and rerun the same command to resume"
+                    ) from None
+                except (CancelledError, OSError) as error:
+                    raise SweepError(
+                        f"lost the Dask scheduler at {self.address} ({type(error).__name__}: "
+                        f"{error}); the results stored so far are kept: rerun the same command "
+                        "to resume"
+                    ) from None
+                yield result
         finally:
             for future in futures:
                 future.cancel()
+            spec_future.release()
 
     def close(self) -> None:
         if self.client is not None:

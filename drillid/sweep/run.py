@@ -149,6 +149,11 @@ def run_sweep(
     outcome.executor, outcome.workers = executor.name, int(getattr(executor, "workers", 0))
     outcome.document.update(computed=computed, already_stored=done_before, wall_s=wall,
                             executor=executor.name, workers=outcome.workers)
+    build_info = getattr(executor, "build_info", None)
+    if build_info is not None:
+        # How each cluster worker got its kernels (compiled or loaded from its cache): the
+        # check of a multi-machine setup, kept beside the results it produced.
+        outcome.document["workers_build"] = build_info
     write_json(directory / SUMMARY_FILE, outcome.document)
     return outcome
 

@@ -42,7 +42,9 @@ def test_lawfit_case_fits_the_law_within_its_target() -> None:
 def test_sweep_case_measures_positive_costs_in_one_run() -> None:
     result = run_case("B2")
     for starts in ("throughput", "sub-sweep 12 x 500 s, 1 worker", "scaling 1 -> 2 workers",
-                   "peak memory"):
+                   "local pool, 2 workers: 2000-s realizations / s / worker",
+                   "Dask LocalCluster, 2 workers: 2000-s realizations / s / worker",
+                   "Dask / local pool throughput per worker", "peak memory"):
         value = float(row(result, starts)["value"])
         assert math.isfinite(value) and value > 0, starts
 

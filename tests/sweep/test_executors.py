@@ -1,4 +1,4 @@
-"""Same seeds, same results, bit for bit, whatever the executor; physics of a small sweep."""
+"""Executors and the physics of a small sweep (the Dask cluster: test_dask_cluster.py)."""
 
 from __future__ import annotations
 
@@ -9,24 +9,8 @@ import pytest
 
 from drillid.errors import SweepError
 from drillid.model.psd import PaperPSD
-from drillid.sweep.executors import DaskExecutor, LocalExecutor, SerialExecutor
+from drillid.sweep.executors import DaskExecutor, SerialExecutor
 from drillid.sweep.run import run_sweep
-
-
-def test_local_pool_and_dask_cluster_equal_the_serial_result(tmp_path, small_config):
-    from dask.distributed import LocalCluster
-
-    config = small_config()
-    serial = run_sweep(config, tmp_path / "serial", SerialExecutor(), progress=False)
-    local = run_sweep(config, tmp_path / "local", LocalExecutor(2), chunk=1, progress=False)
-    with LocalCluster(n_workers=2, threads_per_worker=1, dashboard_address=None,
-                      processes=True) as cluster:
-        dask = run_sweep(config, tmp_path / "dask", DaskExecutor(cluster.scheduler_address),
-                         chunk=2, progress=False)
-    assert len(serial.table) == 9 and serial.n_failed == 0
-    pd.testing.assert_frame_equal(serial.table, local.table, check_exact=True)
-    pd.testing.assert_frame_equal(serial.table, dask.table, check_exact=True)
-    pd.testing.assert_frame_equal(serial.summary, dask.summary, check_exact=True)
 
 
 def test_unreachable_scheduler_is_a_clear_error():
