@@ -9,6 +9,7 @@ computed between numbers measured in the same run.
 CASES: dict[str, str] = {
     "B1": "drillid.bench.integrator:run",
     "B2": "drillid.bench.sweep:run",
+    "B3": "drillid.bench.realization:run",
     "DEFAULTS": "drillid.bench.defaults:run",
     "DIAGNOSE": "drillid.bench.diagnose:run",
     "LAWFIT": "drillid.bench.lawfit:run",

@@ -60,3 +60,29 @@ def test_defaults_case_default_fit_within_one_percent_on_every_twin() -> None:
     defaults = [r for r in result["rows"] if "default fit" in r["metric"]]
     assert len(defaults) == 6
     assert all(r["ok"] and r["value"] <= 1.0 for r in defaults), defaults
+
+
+def test_realization_case_splits_the_time_into_measured_stages() -> None:
+    result = run_case("B3")
+    assert len(result["speeds"]) == 2
+    for measured in result["speeds"]:
+        stages, total = measured["stages_s"], measured["total_s"]
+        assert set(stages) == {"eta", "inputs", "kernel", "metrics", "parquet", "overhead"}
+        for name, value in stages.items():
+            assert math.isfinite(value) and value > 0, name
+        assert sum(stages.values()) / total == pytest.approx(1.0, abs=0.02)
+        # The kernel's time is its own measurement: one timed call per realization, whose
+        # per-repeat means give the stage, never the remainder of the end-to-end time.
+        calls = measured["kernel_calls_s"]
+        assert len(calls) == result["batch"] * result["repeats"]
+        per_repeat = [sum(calls[k:k + result["batch"]]) / result["batch"]
+                      for k in range(0, len(calls), result["batch"])]
+        assert stages["kernel"] == pytest.approx(sorted(per_repeat)[len(per_repeat) // 2])
+        assert stages["kernel"] < measured["run_task_s"]
+        label = f"{measured['omega']:g} rad/s"
+        share = row(result, f"{label}: compiled kernel (C loop + Newton), share")
+        assert share["value"] == pytest.approx(stages["kernel"] / total)
+        assert row(result, f"{label}: sum of shares")["ok"]
+        # The Newton loop evaluates the residual at least once per step.
+        assert measured["evaluations_per_step"] >= 1.0
+        assert measured["steps"] > 0
