@@ -3,12 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
-import re
-import signal
-import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pandas as pd
@@ -17,6 +12,7 @@ from click.testing import CliRunner
 
 from drillid.cli.main import cli
 from drillid.sweep.store import ResultStore
+from tests.sweep.interrupt import kill_once_stored, run_sweep_command
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 SMALL = ["--omega", "6:9:3", "--samples", "2", "--duration", "150", "--no-progress"]
@@ -35,33 +31,13 @@ def test_interrupted_sweep_resumes_to_the_uninterrupted_result(tmp_path):
     options = ["--omega", "6:12:2", "--samples", "30", "--duration", "400", "--workers", "1",
                "--chunk", "2", "--no-progress"]
     interrupted = tmp_path / "interrupted"
-    env = {**os.environ, "PYTHONPATH": str(REPOSITORY)}
-    process = subprocess.Popen(_sweep_command(interrupted, *options), cwd=REPOSITORY, env=env,
-                               start_new_session=True, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE)
-    store = ResultStore(interrupted)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and process.poll() is None:
-        if len(store.parts()) >= 3:
-            break
-        time.sleep(0.05)
-    assert process.poll() is None, "the sweep ended before it could be interrupted"
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
-    stored_before = len(store.table())
+    stored_before = kill_once_stored(interrupted, options)
     assert 0 < stored_before < 120
-
-    rerun = subprocess.run(_sweep_command(interrupted, *options), cwd=REPOSITORY, env=env,
-                           capture_output=True, text=True, timeout=300)
-    assert rerun.returncode == 0, rerun.stderr
-    computed, already = (int(v) for v in re.search(
-        r"(\d+) realizations computed, (\d+) already stored", rerun.stdout).groups())
+    computed, already = run_sweep_command(interrupted, options)
     assert already == stored_before and computed == 120 - stored_before
 
     reference = tmp_path / "reference"
-    complete = subprocess.run(_sweep_command(reference, *options), cwd=REPOSITORY, env=env,
-                              capture_output=True, text=True, timeout=300)
-    assert complete.returncode == 0, complete.stderr
+    run_sweep_command(reference, options)
     resumed, uninterrupted = ResultStore(interrupted).table(), ResultStore(reference).table()
     assert not resumed.duplicated(["omega_index", "sample"]).any()
     assert len(resumed) == 120

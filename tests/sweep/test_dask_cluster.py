@@ -8,11 +8,7 @@ empty kernel cache, so the warm-up done by the fixture is the cluster's first bu
 from __future__ import annotations
 
 import os
-import re
 import signal
-import subprocess
-import sys
-import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +21,7 @@ from drillid.sweep.executors import DaskExecutor, LocalExecutor, SerialExecutor
 from drillid.sweep.plan import SimulationSpec, SweepConfig, Task, omega_grid
 from drillid.sweep.run import run_sweep
 from drillid.sweep.store import ResultStore
+from tests.sweep.interrupt import kill_once_stored, run_sweep_command
 
 REPOSITORY = Path(__file__).resolve().parents[2]
 
@@ -116,11 +113,6 @@ def test_interrupted_dask_sweep_resumes_to_the_uninterrupted_result(tmp_path, sm
     pd.testing.assert_frame_equal(resumed.table, reference.table, check_exact=True)
 
 
-def _sweep_command(out: Path, *options: str) -> list[str]:
-    script = Path(sys.executable).with_name("drillid")
-    return [str(script), "sweep", "--out", str(out), *options]
-
-
 @pytest.mark.slow
 def test_killed_dask_client_resumes_from_the_store(tmp_path, paper_model, field_string,
                                                     cluster):
@@ -129,32 +121,14 @@ def test_killed_dask_client_resumes_from_the_store(tmp_path, paper_model, field_
     options = ["--omega", "6:12:3", "--samples", "16", "--duration", "1000", "--chunk", "1",
                "--scheduler", cluster.address, "--no-progress"]
     folder = tmp_path / "killed"
-    env = {**os.environ, "PYTHONPATH": str(REPOSITORY)}
-    process = subprocess.Popen(_sweep_command(folder, *options), cwd=REPOSITORY, env=env,
-                               start_new_session=True, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE)
-    store = ResultStore(folder)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and process.poll() is None:
-        if len(store.parts()) >= 3:
-            break
-        time.sleep(0.02)
-    assert process.poll() is None, "the sweep ended before it could be interrupted"
-    os.killpg(process.pid, signal.SIGKILL)
-    process.wait()
-    stored = len(store.table())
+    stored = kill_once_stored(folder, options)
     assert 0 < stored < 48
-
-    rerun = subprocess.run(_sweep_command(folder, *options), cwd=REPOSITORY, env=env,
-                           capture_output=True, text=True, timeout=300)
-    assert rerun.returncode == 0, rerun.stderr
-    computed, already = (int(v) for v in re.search(
-        r"(\d+) realizations computed, (\d+) already stored", rerun.stdout).groups())
+    computed, already = run_sweep_command(folder, options)
     assert already == stored and computed == 48 - stored
 
     config = SweepConfig.from_parameters(paper_model, field_string, omega_grid(6, 12, 3), 16,
                                          duration=1000.0)
-    assert store.read_config()["config_hash"] == config.config_hash()
+    assert ResultStore(folder).read_config()["config_hash"] == config.config_hash()
     reference = run_sweep(config, tmp_path / "reference", DaskExecutor(cluster.address),
                           progress=False)
     resumed = ResultStore(folder).table()
