@@ -13,7 +13,7 @@ import json
 import math
 import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -25,42 +25,46 @@ from drillid.errors import ConfigError, DrillidError
 __all__ = ["plain", "read_toml", "toml_ready", "write_json", "write_text_atomic", "write_toml"]
 
 
+def _converted(value: Any, leaf: Callable[[Any], Any]) -> Any:
+    """``value`` with containers rebuilt, arrays and NumPy scalars made Python, ``leaf`` applied
+    to every scalar (the one walk behind :func:`plain` and :func:`toml_ready`)."""
+    if isinstance(value, Mapping):
+        return {str(k): _converted(v, leaf) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_converted(v, leaf) for v in value]
+    if isinstance(value, np.ndarray):
+        return _converted(value.tolist(), leaf)
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, Path):
+        return str(value)
+    return leaf(value)
+
+
+def _json_scalar(value: Any) -> Any:
+    # JSON has no NaN or infinity: json.dumps would write the invalid token NaN.
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _toml_scalar(value: Any) -> Any:
+    # TOML has no null.
+    return "none" if value is None else value
+
+
 def plain(value: Any) -> Any:
     """Numbers, arrays, paths and nested containers as plain JSON values.
 
     NaN and infinities become ``None`` (JSON has no such numbers, and ``json.dumps`` would write
     the invalid token ``NaN``).
     """
-    if isinstance(value, Mapping):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [plain(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return plain(value.tolist())
-    if isinstance(value, np.generic):
-        return plain(value.item())
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    if isinstance(value, Path):
-        return str(value)
-    return value
+    return _converted(value, _json_scalar)
 
 
 def toml_ready(value: Any) -> Any:
     """Nested values TOML can hold: ``None`` becomes the string ``"none"`` (TOML has no null)."""
-    if isinstance(value, Mapping):
-        return {str(k): toml_ready(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [toml_ready(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return toml_ready(value.tolist())
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, Path):
-        return str(value)
-    if value is None:
-        return "none"
-    return value
+    return _converted(value, _toml_scalar)
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
