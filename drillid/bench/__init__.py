@@ -14,3 +14,7 @@ CASES: dict[str, str] = {
     "DIAGNOSE": "drillid.bench.diagnose:run",
     "LAWFIT": "drillid.bench.lawfit:run",
 }
+#: Cases run only when named (``--cases STUDY``): minutes of work, not part of the default set.
+ON_REQUEST: dict[str, str] = {
+    "STUDY": "drillid.bench.study:run",
+}

@@ -1,9 +1,17 @@
-"""Case B1: the compiled integrator on the paper's field string (issue 2).
+"""Case B1: the compiled integrator on the paper's field string (issues 2 and 13).
 
 Field string, 100 elements, m = 10 modes, top speed 12.6 rad/s, the paper's hysteretic law,
-2000 s simulated, output at 50 Hz. Measured in one run: wall time of the ``paper`` scheme and of
-the default scheme (best of ``repeats``), compile time cold (empty cache) and cached, and each
-scheme's gamma and period against a converged reference (``paper`` at dt = 0.064 ms).
+2000 s simulated, output at 50 Hz. Measured in one run, best of ``repeats`` on one core:
+
+* the default scheme at the step chosen by accuracy (``dt = "auto"``,
+  :func:`drillid.simulate.convergence.choose_step`, its check not timed: it is cached);
+* the **independent reference** implemented in the benchmark itself: the paper's scheme at
+  the paper's step written by hand in C (:mod:`drillid.bench.paper_loop`), the ratio of the two
+  wall times being the speed-up target (>= 9x);
+* drillid's own ``paper`` scheme (same numerics as the reference, through drillid's generated
+  kernels and driver);
+* compile time cold (empty cache) and cached, and each run's gamma and period against a
+  converged reference (``paper`` at dt = 0.064 ms).
 """
 
 from __future__ import annotations
@@ -12,17 +20,20 @@ import os
 import tempfile
 import time
 
+from drillid.bench.paper_loop import run_paper_reference
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 from drillid.simulate import compiler
+from drillid.simulate.convergence import DEFAULT_TOLERANCE, choose_step
 from drillid.simulate.runner import Simulator
 from drillid.simulate.schemes import DEFAULT_SCHEME
 
 OMEGA = 12.6
-TARGET_DEFAULT_S = 0.15
+TARGET_DEFAULT_S = 0.035
 TARGET_PAPER_S = 1.0
-TARGET_ACCURACY = 0.005
+TARGET_SPEEDUP = 9.0
+TARGET_ACCURACY = DEFAULT_TOLERANCE
 
 
 def _best_of(simulator: Simulator, duration: float, values, repeats: int):
@@ -61,9 +72,10 @@ def run(quick: bool = False) -> dict:
 
     reference = Simulator(string, law, scheme="paper", dt=0.064e-3).run(OMEGA, duration, values)
     reference_metrics = reference.metrics()
+    choice = choose_step(string, law, values, [OMEGA])
     schemes = {}
-    for name in (DEFAULT_SCHEME, "paper"):
-        simulator = Simulator(string, law, scheme=name)
+    for name, dt in ((DEFAULT_SCHEME, choice.dt_s), ("paper", None)):
+        simulator = Simulator(string, law, scheme=name, dt=dt)
         simulator.run(OMEGA, 10.0, values)  # compile and warm up outside the timing
         best = _best_of(simulator, duration, values, repeats)
         metrics = best.metrics()
@@ -77,17 +89,36 @@ def run(quick: bool = False) -> dict:
             "gamma_error": metrics.gamma / reference_metrics.gamma - 1,
             "period_error": metrics.period_s / reference_metrics.period_s - 1,
         }
+    # The independent reference: the paper's scheme hand-written in C, best of `repeats`.
+    run_paper_reference(string, values, OMEGA, 10.0)  # compile and warm up outside the timing
+    independent = min((run_paper_reference(string, values, OMEGA, duration)
+                       for _ in range(repeats)), key=lambda result: result.wall_s)
+    independent_metrics = independent.metrics()
+    schemes["reference (hand-written C, paper scheme)"] = {
+        "dt_s": independent.dt_s, "wall_s": independent.wall_s,
+        "ns_per_step": 1e9 * independent.wall_s / independent.steps,
+        "evaluations_per_step": independent.evaluations_per_step,
+        "gamma": independent_metrics.gamma, "period_s": independent_metrics.period_s,
+        "gamma_error": independent_metrics.gamma / reference_metrics.gamma - 1,
+        "period_error": independent_metrics.period_s / reference_metrics.period_s - 1,
+    }
     default = schemes[DEFAULT_SCHEME]
     paper = schemes["paper"]
+    speedup = independent.wall_s / default["wall_s"]
     scale = 2000.0 / duration  # targets are per 2000 s simulated
     rows = [
-        {"metric": f"{DEFAULT_SCHEME} wall per 2000 s", "value": default["wall_s"] * scale,
-         "unit": "s", "target": f"<= {TARGET_DEFAULT_S}",
+        {"metric": f"{DEFAULT_SCHEME} (dt = {default['dt_s'] * 1e3:g} ms, auto) wall per 2000 s",
+         "value": default["wall_s"] * scale, "unit": "s", "target": f"<= {TARGET_DEFAULT_S}",
          "ok": default["wall_s"] * scale <= TARGET_DEFAULT_S},
-        {"metric": "paper wall per 2000 s", "value": paper["wall_s"] * scale, "unit": "s",
-         "target": f"<= {TARGET_PAPER_S}", "ok": paper["wall_s"] * scale <= TARGET_PAPER_S},
-        {"metric": "speed-up default / paper", "value": paper["wall_s"] / default["wall_s"],
-         "unit": "x", "target": "", "ok": True},
+        {"metric": "reference: paper scheme hand-written in C, wall per 2000 s",
+         "value": independent.wall_s * scale, "unit": "s", "target": "-", "ok": True},
+        {"metric": "speed-up default / hand-written reference", "value": speedup,
+         "unit": "x", "target": f">= {TARGET_SPEEDUP:g}", "ok": speedup >= TARGET_SPEEDUP},
+        {"metric": "drillid paper scheme wall per 2000 s", "value": paper["wall_s"] * scale,
+         "unit": "s", "target": f"<= {TARGET_PAPER_S}",
+         "ok": paper["wall_s"] * scale <= TARGET_PAPER_S},
+        {"metric": f"{DEFAULT_SCHEME} residual evaluations per step",
+         "value": default["evaluations_per_step"], "unit": "-", "target": "-", "ok": True},
     ]
     for name, entry in schemes.items():
         for quantity in ("gamma", "period"):
@@ -107,6 +138,8 @@ def run(quick: bool = False) -> dict:
         "reference": {"scheme": "paper", "dt_s": 0.064e-3, "gamma": reference_metrics.gamma,
                       "period_s": reference_metrics.period_s, "wall_s": reference.wall_s},
         "schemes": schemes,
+        "step_choice": choice.to_dict(),
+        "speedup_vs_reference": speedup,
         "compile_cold_s": cold,
         "compile_cached_s": cached,
         "rows": rows,

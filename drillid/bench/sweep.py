@@ -31,9 +31,9 @@ from drillid.sweep.run import run_sweep
 logger = logging.getLogger(__name__)
 
 FULL_STUDY_REALIZATIONS = 22 * 500
-FULL_STUDY_TARGET_S = 15 * 60.0
-SCALING_TARGET = 1.8
-MEMORY_TARGET_MB = 2048.0
+FULL_STUDY_TARGET_S = 300.0
+SCALING_TARGET = 1.85
+MEMORY_TARGET_MB = 1024.0
 
 
 def _model() -> tuple[ModelParameters, StringDescription]:
@@ -137,7 +137,8 @@ def run(quick: bool = False) -> dict:
     load_end = os.getloadavg()[0]
     rows = [
         {"metric": "throughput (2000-s realizations / s / core, CPU time)",
-         "value": per_core, "unit": "1/s", "target": ">= 6.1",
+         "value": per_core, "unit": "1/s",
+         "target": f">= {FULL_STUDY_REALIZATIONS / FULL_STUDY_TARGET_S / 2:.3g}",
          "ok": per_core >= FULL_STUDY_REALIZATIONS / FULL_STUDY_TARGET_S / 2},
         {"metric": "serial loop wall / CPU time", "value": wall / cpu, "unit": "-",
          "target": "~1 if idle", "ok": True},
@@ -156,9 +157,10 @@ def run(quick: bool = False) -> dict:
         {"metric": "Dask / local pool throughput per worker", "value": dask_ratio,
          "unit": "x", "target": "~1", "ok": True},
         {"metric": "full study projected (22 x 500 x 2000 s, 2 workers)", "value": projected,
-         "unit": "s", "target": "<= 900", "ok": projected <= FULL_STUDY_TARGET_S},
+         "unit": "s", "target": f"<= {FULL_STUDY_TARGET_S:g}",
+         "ok": projected <= FULL_STUDY_TARGET_S},
         {"metric": "peak memory (process + 2 workers)", "value": memory, "unit": "MB",
-         "target": "<= 2048", "ok": memory <= MEMORY_TARGET_MB},
+         "target": f"<= {MEMORY_TARGET_MB:g}", "ok": memory <= MEMORY_TARGET_MB},
         {"metric": "load average (start, end)", "value": f"{load_start:.1f},{load_end:.1f}",
          "unit": "-", "target": f"< {available_cores()} for timing", "ok": True},
     ]

@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from drillid import __version__
-from drillid.bench import CASES
+from drillid.bench import CASES, ON_REQUEST
 from drillid.cli.common import (
     json_option,
     out_file_option,
@@ -22,7 +22,9 @@ from drillid.serialize import write_text_atomic
 
 @click.command()
 @click.option("--cases", default=",".join(CASES), show_default=True,
-              help="Comma-separated case names.")
+              help="Comma-separated case names; also on request: "
+                   + ", ".join(f"{name} ({ON_REQUEST[name].split(':')[0]})"
+                               for name in ON_REQUEST) + ".")
 @json_option("Write all results to this JSON file.")
 @out_file_option("Write the tables as a Markdown page (e.g. docs/benchmarks.md).",
                  aliases=("--markdown",))
@@ -31,14 +33,15 @@ from drillid.serialize import write_text_atomic
 def bench(cases: str, json_path: Path | None, out: Path | None, quick: bool) -> None:
     """Run the benchmark cases and print a table of measured numbers against targets."""
     names = [c.strip() for c in cases.split(",") if c.strip()]
-    unknown = [n for n in names if n not in CASES]
+    known = {**CASES, **ON_REQUEST}
+    unknown = [n for n in names if n not in known]
     if unknown:
         raise click.BadParameter(f"unknown case(s) {', '.join(unknown)}; known: "
-                                 f"{', '.join(CASES)}", param_hint="--cases")
+                                 f"{', '.join(known)}", param_hint="--cases")
     results = {"drillid": __version__, "machine": platform.machine(),
                "python": platform.python_version(), "quick": quick, "cases": {}}
     for name in names:
-        module_name, attribute = CASES[name].split(":")
+        module_name, attribute = known[name].split(":")
         click.echo(f"running {name} ...", err=True)
         result = getattr(importlib.import_module(module_name), attribute)(quick=quick)
         results["cases"][name] = result

@@ -340,6 +340,30 @@ def speed_option(default: float | None = 12.6,
                         required=default is None, show_default=default is not None, help=help)
 
 
+def _step_value(_context: click.Context, _param: click.Parameter, value: str | None
+                ) -> float | str | None:
+    if value is None or value.strip().lower() == "auto":
+        return "auto"
+    try:
+        step = float(value)
+    except ValueError:
+        raise click.BadParameter(
+            f"{value!r} is neither a number of seconds nor 'auto' (e.g. --dt 0.005)") from None
+    if not (step > 0 and step < float("inf")):
+        raise click.BadParameter(f"the time step must be a positive number of seconds, "
+                                 f"got {value}")
+    return step
+
+
+def step_option() -> Callable:
+    """``--dt``: a step in seconds, or ``auto`` (default): the step chosen by accuracy."""
+    return click.option(
+        "--dt", "dt", default="auto", show_default=True, callback=_step_value,
+        help="Time step [s], or auto: the largest step that keeps gamma and the period within "
+             "0.05 % of a converged reference (checked once per model, cached; the paper's "
+             "schemes keep their own step).")
+
+
 def speed_range_option(default: str, help: str, *, single: bool = True,
                        step: bool = True, aliases: Sequence[str] = ()) -> Callable:
     """The ``--omega START:STOP[:STEP]`` option, passed as ``omega`` = (start, stop, step).

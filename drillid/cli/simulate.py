@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -14,10 +15,14 @@ from drillid.cli.common import (
     report_option,
     reports_errors,
     speed_option,
+    step_option,
     string_option,
     write_json,
 )
+from drillid.simulate.convergence import DEFAULT_CHECK_DURATION, resolve_step
 from drillid.simulate.schemes import DEFAULT_SCHEME, SCHEMES
+
+logger = logging.getLogger(__name__)
 
 
 def run_summary(string: Any, result: Any, metrics: Any, params_path: Path) -> dict[str, Any]:
@@ -49,13 +54,14 @@ def run_summary(string: Any, result: Any, metrics: Any, params_path: Path) -> di
         "wall_s": result.wall_s,
         "backend": result.backend,
         "evaluations_per_step": result.stats.get("evaluations_per_step"),
+        "dt_choice": result.step_choice,
         "params": str(params_path),
         "string": string.source,
     }
 
 
 def run_model(string_path: Path, params: Path, omega: float, duration: float, scheme: str,
-              dt: float | None, seed: int | None = None, eta_scale: float = 1.0
+              dt: float | str | None, seed: int | None = None, eta_scale: float = 1.0
               ) -> tuple[Any, Any, Any]:
     """Load the string and parameters, simulate, and return (string, result, metrics).
 
@@ -66,7 +72,9 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
     omega, duration
         Top-drive speed [rad/s] and simulated time [s].
     scheme, dt
-        Time-stepping scheme and step [s] (None: the scheme's default).
+        Time-stepping scheme and step [s]; ``"auto"``: the largest step within 0.05 % of a
+        converged reference (:func:`drillid.simulate.convergence.choose_step`); None: the
+        scheme's fixed default.
     seed
         Seed of a realization of eta (a stochastic run); None for the deterministic law.
     eta_scale
@@ -80,7 +88,15 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
     string = StringDescription.from_toml(string_path)
     parameters = ModelParameters.read(params)
     string = parameters.apply_to_string(string)
-    simulator = Simulator(string, parameters.law, scheme=scheme, dt=dt)
+    if parameters.law.channels:
+        raise click.UsageError(
+            f"the law in {params} needs measured channels ({', '.join(parameters.law.channels)});"
+            " simulate it with `drillid compare` on the measurement file instead"
+        )
+    step, choice = resolve_step(dt, string, parameters.law, parameters.values, [omega],
+                                scheme=scheme, input_dt=0.02 if seed is not None else None,
+                                duration=min(DEFAULT_CHECK_DURATION, duration))
+    simulator = Simulator(string, parameters.law, scheme=scheme, dt=step)
     eta = None
     if seed is not None:
         if parameters.psd is None:
@@ -90,13 +106,9 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
             psd = type(psd).from_values({**psd.values, "scale": psd.values.get("scale", 1.0)
                                          * eta_scale})
         eta = GaussianProcess(psd, dt=0.02, duration=duration).sample(seed)
-    channels = {}
-    if parameters.law.channels:
-        raise click.UsageError(
-            f"the law in {params} needs measured channels ({', '.join(parameters.law.channels)});"
-            " simulate it with `drillid compare` on the measurement file instead"
-        )
-    result = simulator.run(omega, duration, parameters.values, eta=eta, channels=channels)
+    result = simulator.run(omega, duration, parameters.values, eta=eta)
+    if choice is not None:
+        result.step_choice = choice.to_dict()
     return string, result, result.metrics()
 
 
@@ -109,7 +121,7 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
               help="Simulated time [s].")
 @click.option("--scheme", type=click.Choice(sorted(SCHEMES)), default=DEFAULT_SCHEME,
               show_default=True, help="Time-stepping scheme.")
-@click.option("--dt", type=float, default=None, help="Time step [s] (default: the scheme's).")
+@step_option()
 @click.option("--seed", type=int, default=None,
               help="Seed of a realization of eta (stochastic run); omit for the deterministic law.")
 @out_file_option("Write the time series (50 Hz) to this Parquet file.")
@@ -151,4 +163,14 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"stick phases (speed < {summary['stick_threshold_rad_s']:g} rad/s): "
         f"{len(summary['stick_durations_s'])}",
     ]
+    choice = summary.get("dt_choice")
+    if choice:
+        worst = max((abs(t["gamma_error"]) for t in choice["trials"]
+                     if t["dt_s"] == choice["dt_s"]), default=float("nan"))
+        lines.append(
+            f"step chosen by accuracy: gamma within {100 * worst:.2g} % of the "
+            f"dt = {choice['reference_dt_s'] * 1e3:.3g} ms reference (tolerance "
+            f"{100 * choice['tolerance']:g} %); bound {choice['bound_s'] * 1e3:g} ms, "
+            f"{choice['bound_reason']}" + ("" if choice["converged"] else
+                                           "; NOT converged: the scheme's default step"))
     return "\n".join(lines)

@@ -13,6 +13,7 @@ from drillid.cli.common import (
     run_options,
     severity_threshold_option,
     speed_range_option,
+    step_option,
 )
 
 
@@ -48,13 +49,14 @@ def load_model(params: Path, string_path: Path) -> tuple[Any, Any]:
               help="Seconds to wait for the Dask scheduler.")
 @click.option("--chunk", type=int, default=None,
               help="Realizations per task (default: about 8 tasks per worker, at most 25).")
+@step_option()
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Show a progress bar with the ETA.")
 @reports_errors
 def sweep(params: Path, string_path: Path, duration: float, seed: int,
           omega: tuple[float, float, float | None], samples: int, steady_from: float | None,
           threshold: float, out: Path, workers: int | None, scheduler: str | None,
-          connect_timeout: float, chunk: int | None, progress: bool) -> None:
+          connect_timeout: float, chunk: int | None, dt: float | str, progress: bool) -> None:
     """Estimate the statistics of the stick-slip severity over a range of top speeds.
 
     Per speed: mean severity, its 5-95 % band and P(gamma > threshold) with a Wilson interval,
@@ -79,7 +81,7 @@ def sweep(params: Path, string_path: Path, duration: float, seed: int,
     model, string = load_model(params, string_path)
     config = SweepConfig.from_parameters(model, string, omega_grid(start, stop, step), samples,
                                          duration=duration, steady_from=steady_from,
-                                         root_seed=seed)
+                                         root_seed=seed, dt=dt)
     executor = (DaskExecutor(scheduler, connect_timeout).connect() if scheduler
                 else LocalExecutor(workers))
     try:

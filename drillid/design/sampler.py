@@ -47,6 +47,9 @@ class CommonRandomSampler:
         Where realizations run (default: in this process).
     psd_scale
         Multiplies the standard deviation of eta (robustness studies).
+    step_speeds
+        Top speeds [rad/s] the time step is checked at (the design's speed range); the step
+        is chosen once, for the base parameter values, and used at every design point.
     """
 
     parameters: ModelParameters
@@ -55,6 +58,7 @@ class CommonRandomSampler:
     root_seed: int = 0
     executor: Executor | None = None
     psd_scale: float = 1.0
+    step_speeds: tuple[float, ...] = (6.0, 16.5, 27.0)
     _cache: dict[tuple, list[float]] = field(default_factory=dict, repr=False)
     computed: int = 0
     failed: int = 0
@@ -69,6 +73,7 @@ class CommonRandomSampler:
         if self.executor is None:
             self.executor = SerialExecutor()
         self._specs: dict[tuple, object] = {}
+        self._dt: float | None = None
 
     def _spec(self, changes: Mapping[str, float]):
         key = tuple(sorted(changes.items()))
@@ -79,9 +84,18 @@ class CommonRandomSampler:
             if self.psd_scale != 1.0:
                 scaled = {**psd.values, "scale": psd.values.get("scale", 1.0) * self.psd_scale}
                 psd = type(psd).from_values(scaled)
-            config = SweepConfig(string=self.string, law=self.parameters.law, values=values,
+            # The step is checked once (for the base values): a check per design value would
+            # cost more than the realizations it serves.
+            config = SweepConfig(string=self.string, law=self.parameters.law,
+                                 values=self.parameters.values if self._dt is None else values,
                                  psd=psd, omegas=[1.0], samples=1, duration=self.duration,
-                                 root_seed=self.root_seed)
+                                 root_seed=self.root_seed, step_speeds=self.step_speeds,
+                                 dt="auto" if self._dt is None else self._dt)
+            if self._dt is None:
+                self._dt = float(config.dt)
+                config = SweepConfig(string=self.string, law=self.parameters.law, values=values,
+                                     psd=psd, omegas=[1.0], samples=1, duration=self.duration,
+                                     root_seed=self.root_seed, dt=self._dt)
             self._specs[key] = config.simulation_spec()
         return self._specs[key]
 

@@ -56,13 +56,23 @@ BASE_PARAMETERS = ParameterSet.of(
 LAWS: dict[str, tuple[str, ...]] = {"base": (), "paper": ("hysteresis",)}
 
 
-def positive_power(w: Any, exponent: Any) -> Any:
+def floored_log(w: Any) -> Any:
+    """``log(max(w, w_floor))``: the logarithm :func:`positive_power` raises to a power."""
+    return ca.log(ca.fmax(w, SPEED_FLOOR_RAD_S))
+
+
+def positive_power(w: Any, exponent: Any, log_w: Any = None) -> Any:
     """``w^exponent`` for w > 0 and exactly zero for w <= 0, with finite derivatives everywhere.
 
     The logarithm is taken of ``max(w, w_floor)`` so that neither branch produces NaN (CasADi
-    evaluates both branches of ``if_else``).
+    evaluates both branches of ``if_else``). Pass ``log_w`` (:func:`floored_log`) to share one
+    logarithm between several powers of the same speed: CasADi's code generation does not merge
+    two separately built ``log(fmax(w, ...))`` nodes, and every residual evaluation of the
+    compiled step pays for each.
     """
-    power = ca.exp(exponent * ca.log(ca.fmax(w, SPEED_FLOOR_RAD_S)))
+    if log_w is None:
+        log_w = floored_log(w)
+    power = ca.exp(exponent * log_w)
     return ca.if_else(w > 0, power, 0.0)
 
 
@@ -159,9 +169,10 @@ class BitRockLaw:
         factor = 1.0
         for effect, p in zip(effects, local, strict=True):
             factor = factor * effect.speed_factor(inputs, p)
+        log_w = floored_log(w)
         speed_term = (
-            values["b2"] * positive_power(w, values["b4"])
-            / (1.0 + values["b3"] * positive_power(w, values["b5"]))
+            values["b2"] * positive_power(w, values["b4"], log_w)
+            / (1.0 + values["b3"] * positive_power(w, values["b5"], log_w))
         )
         tob = -values["b0"] * (ca.tanh(values["b1"] * w) + speed_term * factor)
         for effect, p in zip(effects, local, strict=True):

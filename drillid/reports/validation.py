@@ -20,6 +20,7 @@ from drillid import __version__
 from drillid.model.law import BitRockLaw
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import Section, StringDescription
+from drillid.simulate.convergence import DEFAULT_CHECK_DURATION, check_speeds, choose_step
 from drillid.simulate.runner import Simulator
 
 logger = logging.getLogger(__name__)
@@ -260,6 +261,40 @@ def _plot_gamma(omegas, gammas, path: Path) -> None:
     plt.close(figure)
 
 
+def step_choice_rows(string, law, values, settings: ValidationSettings) -> list[str]:
+    """The step chosen by accuracy (``--dt auto``) for this string and law, with its trials."""
+    speeds = check_speeds(settings.omegas)
+    choice = choose_step(string, law, values, speeds,
+                         duration=min(DEFAULT_CHECK_DURATION, settings.duration))
+    rows = []
+    for trial in choice.trials:
+        role = "reference" if trial.dt_s == choice.reference_dt_s else (
+            "**chosen**" if trial.dt_s == choice.dt_s else ("ok" if trial.ok else "too coarse"))
+        period_error = ("—" if trial.period_error is None
+                        else f"{100 * trial.period_error:+.4f} %")
+        rows.append(f"| {trial.omega:g} | {trial.dt_s * 1e3:.4g} | {trial.gamma:.5f} | "
+                    f"{100 * trial.gamma_error:+.4f} % | {_fmt(trial.period_s, 4)} | "
+                    f"{period_error} | {role} |")
+    verdict = (f"**dt = {choice.dt_s * 1e3:g} ms**" if choice.converged else
+               f"no trial met the tolerance; the scheme's default dt = {choice.dt_s * 1e3:g} ms")
+    return [
+        "### The step chosen by accuracy (`--dt auto`, the default)",
+        "",
+        f"`drillid.simulate.convergence.choose_step` for this string and the printed law at "
+        f"{', '.join(f'{w:g}' for w in choice.omegas)} rad/s ({choice.duration_s:g} s runs, "
+        f"deterministic): the bound is {choice.bound_s * 1e3:g} ms ({choice.bound_reason}); "
+        f"the reference is the same scheme at {choice.reference_dt_s * 1e3:.4g} ms, which moves "
+        f"by {100 * choice.reference_self_error:.2g} % when its step is halved again; trial "
+        f"steps are halved from the bound until gamma and the period are within "
+        f"{100 * choice.tolerance:g} % of it at every speed: {verdict}.",
+        "",
+        "| top speed [rad/s] | dt [ms] | gamma | vs reference | period [s] | vs reference | |",
+        "|---:|---:|---:|---:|---:|---:|---|",
+        *rows,
+        "",
+    ]
+
+
 def convergence_section(string, law, values, settings: ValidationSettings) -> str:
     duration = settings.duration
     reference = Simulator(string, law, scheme="paper", dt=settings.reference_dt).run(
@@ -303,6 +338,7 @@ def convergence_section(string, law, values, settings: ValidationSettings) -> st
         "|---|---:|---:|---:|---:|---:|",
         *rows,
         "",
+        *step_choice_rows(string, law, values, settings),
         "### Number of modes (default scheme)",
         "",
         "| modes | gamma | vs reference | period [s] |",

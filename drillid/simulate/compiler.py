@@ -37,7 +37,11 @@ from drillid.toolchain import find_compiler, kernel_cache_dir
 
 logger = logging.getLogger(__name__)
 
-CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99")
+#: -fno-semantic-interposition lets the compiler inline the generated kernels (exported, so
+#: otherwise called through the PLT) into the driver's loop: about 10 % of a run's time on the
+#: paper's case (measured by case B1). No -march=native: a cache folder shared by several
+#: machines of a cluster must not hold code only one of them can run.
+CFLAGS = ("-O3", "-fPIC", "-shared", "-std=c99", "-fno-semantic-interposition")
 _loaded: dict[str, CompiledKernels] = {}
 
 

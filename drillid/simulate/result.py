@@ -43,6 +43,8 @@ class SimulationResult:
     wall_s: float
     backend: str
     stats: dict[str, float] = field(default_factory=dict)
+    #: How the step was chosen, when by accuracy (``StepChoice.to_dict()``); else None.
+    step_choice: dict | None = None
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, OUTPUT_COLUMNS.index(name)]

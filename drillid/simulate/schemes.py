@@ -102,6 +102,9 @@ class Scheme:
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
     default_dt: ClassVar[float] = 0.0
+    #: Whether ``dt = "auto"`` measures this scheme's step (drillid.simulate.convergence);
+    #: False where the step is part of the scheme's definition.
+    step_by_accuracy: ClassVar[bool] = True
 
     # Constants common to every scheme, at the start of c: c_w, c_a, c_a0 (instantaneous),
     # then omega (m), zeta (m), phi (m), r (m).
@@ -246,9 +249,10 @@ class ExponentialScheme(Scheme):
     Step limit: the propagation is stable for any step, so the limit is the sampling one of
     :meth:`Scheme.step_limit`, ``dt <= pi / omega_max``: the first-order hold of the bit torque
     must see the highest retained mode at least twice per period. On the paper's field string
-    (10 modes, highest 3.09 Hz) that is 0.16 s, far above the default 5 ms; below it the error
-    of the severity grows smoothly with the square of the step (below 0.01 % at 20 ms, see the
-    convergence table of docs/validation.md).
+    (10 modes, highest 3.09 Hz) that is 0.16 s; below it the error of the severity grows
+    smoothly with the square of the step (below 0.01 % at 20 ms, see the convergence table of
+    docs/validation.md). ``default_dt`` is the step when none is asked for; ``dt = "auto"``
+    measures the largest accurate one (:func:`drillid.simulate.convergence.choose_step`).
     """
 
     name = "exponential"
@@ -343,6 +347,8 @@ class PaperScheme(Scheme):
     name = "paper"
     description = "modified (semi-implicit) Euler of the paper, dt = 0.512 ms, torque implicit"
     default_dt = 0.512e-3
+    # Run at the paper's own step: this scheme exists to reproduce the paper's numerics.
+    step_by_accuracy = False
 
     def n_scheme_constants(self, modes: int) -> int:
         return 1  # dt

@@ -29,11 +29,17 @@ from typing import Any
 import numpy as np
 
 from drillid import __version__
-from drillid.errors import SweepError
+from drillid.errors import ConfigError, SweepError
 from drillid.model.law import BitRockLaw
 from drillid.model.params_io import ModelParameters
 from drillid.model.psd import PSDModel, psd_from_dict
 from drillid.model.string import StringDescription
+from drillid.simulate.convergence import (
+    AUTO,
+    DEFAULT_CHECK_DURATION,
+    StepChoice,
+    resolve_step,
+)
 from drillid.simulate.metrics import STICK_THRESHOLD_RAD_S
 from drillid.simulate.stochastic import MONTE_CARLO_MAX_ITER, StochasticSimulator
 
@@ -89,7 +95,13 @@ class SweepConfig:
     stick_threshold
         Speed [rad/s] below which the bit counts as stuck.
     scheme, dt, output_dt, input_dt, max_iter
-        Integrator settings (see :class:`drillid.simulate.runner.Simulator`).
+        Integrator settings (see :class:`drillid.simulate.runner.Simulator`). ``dt`` is
+        ``"auto"`` by default: the largest step that keeps the deterministic gamma and period
+        within 0.05 % of a converged reference at ``step_speeds``
+        (:func:`drillid.simulate.convergence.choose_step`, cached), resolved when the config is
+        made; ``step_choice`` keeps the evidence. None is the scheme's fixed default.
+    step_speeds
+        Speeds [rad/s] the step is checked at; default the grid's ends and middle.
     source
         Where the parameters came from (recorded, not hashed).
     """
@@ -105,11 +117,13 @@ class SweepConfig:
     steady_from: float | None = None
     stick_threshold: float = STICK_THRESHOLD_RAD_S
     scheme: str = "exponential"
-    dt: float | None = None
+    dt: float | str | None = AUTO
     output_dt: float = 0.02
     input_dt: float = 0.02
     max_iter: int = MONTE_CARLO_MAX_ITER
     source: dict[str, Any] = field(default_factory=dict)
+    step_speeds: Sequence[float] | None = None
+    step_choice: StepChoice | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         self.values = self.law.parameters.resolve(self.values)
@@ -143,6 +157,15 @@ class SweepConfig:
                 "the parameters have no PSD of eta (a [psd] table): a stochastic sweep needs "
                 "one; copy it from calibration/paper.toml"
             )
+        if isinstance(self.dt, str):
+            speeds = self.omegas if self.step_speeds is None else list(self.step_speeds)
+            try:
+                self.dt, self.step_choice = resolve_step(
+                    self.dt, self.string, self.law, self.values, speeds, scheme=self.scheme,
+                    output_dt=self.output_dt, input_dt=self.input_dt,
+                    duration=min(DEFAULT_CHECK_DURATION, float(self.duration)))
+            except ConfigError as error:
+                raise SweepError(str(error)) from None
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -191,8 +214,11 @@ class SweepConfig:
 
     def to_document(self) -> dict[str, Any]:
         """What ``config.json`` holds: the identity, its hash, samples and sources."""
-        return {"config_hash": self.config_hash(), "identity": self.identity(),
-                "samples": self.samples, "source": self.source}
+        document = {"config_hash": self.config_hash(), "identity": self.identity(),
+                    "samples": self.samples, "source": self.source}
+        if self.step_choice is not None:
+            document["step_choice"] = self.step_choice.to_dict()
+        return document
 
     # ------------------------------------------------------------------ work
     def simulation_spec(self) -> SimulationSpec:

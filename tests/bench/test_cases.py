@@ -12,13 +12,13 @@ import math
 
 import pytest
 
-from drillid.bench import CASES
+from drillid.bench import CASES, ON_REQUEST
 
 ROW_KEYS = {"metric", "value", "unit", "target", "ok"}
 
 
 def run_case(name: str) -> dict:
-    module, function = CASES[name].split(":")
+    module, function = {**CASES, **ON_REQUEST}[name].split(":")
     result = getattr(importlib.import_module(module), function)(quick=True)
     assert result["rows"], f"{name} reports no rows"
     for row in result["rows"]:
@@ -86,3 +86,16 @@ def test_realization_case_splits_the_time_into_measured_stages() -> None:
         # The Newton loop evaluates the residual at least once per step.
         assert measured["evaluations_per_step"] >= 1.0
         assert measured["steps"] > 0
+
+
+@pytest.mark.slow
+def test_study_case_runs_the_command_and_compares_with_the_former_step() -> None:
+    result = run_case("STUDY")
+    assert result["realizations"] == 3 * 20
+    assert result["dt_s"] > 0.005  # the step chosen by accuracy is larger than the former one
+    # Same seeds at both steps: every stored pair compared, and the study's answer unchanged
+    # within its Monte Carlo error.
+    assert sum(speed["pairs"] for speed in result["per_speed"]) == 3 * 20
+    assert row(result, "largest change of mean gamma")["ok"]
+    assert 0 < result["peak_memory_mb"] < 4096
+    assert len(result["per_speed"]) == 3

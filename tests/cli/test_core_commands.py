@@ -132,5 +132,14 @@ def test_bench_quick_prints_table_and_json(runner, tmp_path):
     case = payload["cases"]["B1"]
     assert case["schemes"]["exponential"]["wall_s"] > 0
     assert "compile, cold" in result.output
+    # The default runs at the step chosen by accuracy, and that step keeps its promise against
+    # the converged reference; the hand-written reference agrees with drillid's paper scheme.
+    assert case["step_choice"]["converged"]
+    assert case["schemes"]["exponential"]["dt_s"] == case["step_choice"]["dt_s"]
+    for entry in case["schemes"].values():
+        assert abs(entry["gamma_error"]) <= 5e-4 and abs(entry["period_error"]) <= 5e-4
+    independent = case["schemes"]["reference (hand-written C, paper scheme)"]
+    assert independent["gamma"] == pytest.approx(case["schemes"]["paper"]["gamma"], rel=1e-6)
+    assert case["speedup_vs_reference"] > 1
     result = runner.invoke(cli, ["bench", "--cases", "B9"])
     assert result.exit_code == 2 and "unknown case" in result.output

@@ -96,6 +96,7 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
     if not math.isfinite(residual):
         raw[4] = 0.0
         return LoopOutput(out, raw, STATUS_NONFINITE_LAW)
+    torque_before = torque_before2 = torque  # no history yet: start from the torque itself
     previous = np.array([0.0, w, a, tob, z_prev[1], z_prev[2]])
     j = 0
     while j < plan.output_rows and j * plan.output_dt <= 1e-9 * plan.dt:
@@ -107,8 +108,10 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
         t = n * plan.dt
         z_next = interpolate(t, plan.inputs, plan.input_dt)
         xhat, w_star, a_star = kernels.predict(x, torque, z_prev, z_next, c)
+        guess = 3.0 * torque - 3.0 * torque_before + torque_before2  # the predictor
+        torque_before2, torque_before = torque_before, torque
         torque, residual, w, a, tob, evaluations, converged = solve_torque(
-            kernels, torque, float(w_star), float(a_star), z_next, plan.params, c, plan.rtol,
+            kernels, guess, float(w_star), float(a_star), z_next, plan.params, c, plan.rtol,
             plan.max_iter)
         raw[0] += evaluations
         raw[1] = max(raw[1], evaluations)
