@@ -20,7 +20,9 @@ the generator never asks for an effect by name.
    minutes, 8 % standard deviation); depth from a rate of penetration proportional to WOB
    (15 m/h at the mean WOB) starting at the string length; the top-drive speed, constant
    ``omega`` unless the hidden effect's ``varied_channels`` names it (then ``omega`` with a 5 %
-   slow set-point wander and a 0.25 Hz controller ripple).
+   slow set-point wander and a 0.25 Hz controller ripple, or, with ``top_speed_oscillation``,
+   a pure oscillation ``omega (1 + A sin(2 pi t / P + phi))`` without wander:
+   :func:`oscillating_top_speed`, :data:`TOP_SPEED_OSCILLATION`).
 2. True values (:func:`record_laws`, :func:`true_values`, :func:`simulation_values`): the
    paper's law plus the hidden effect; the string is simulated with the effects that act on the
    simulation (``acts_on``), a dynamic effect through its ``simulation_inputs``, and the
@@ -68,6 +70,7 @@ from drillid.model.gaussian import GaussianProcess, realization_seed
 from drillid.model.law import BitRockLaw
 from drillid.model.psd import PaperPSD
 from drillid.model.string import StringDescription
+from drillid.parameters import Parameter, ParameterSet
 from drillid.resources import FIELD_STRING as FIELD_STRING_FILE
 from drillid.resources import resource_path
 from drillid.serialize import toml_ready, write_toml
@@ -122,6 +125,20 @@ ROP_M_PER_H = 15.0
 TOP_SPEED_WANDER = 0.05
 TOP_SPEED_RIPPLE = 0.02
 TOP_SPEED_RIPPLE_HZ = 0.25
+
+#: The periodic form of a varied top speed (:func:`oscillating_top_speed`), an alternative to
+#: the wander and ripple of :func:`top_speed_signal`: a top drive whose speed oscillates, e.g.
+#: a speed controller hunting around its set point, with no slow wander. Pass values as
+#: ``generate(..., top_speed_oscillation={...})``; the defaults are a mid-range case.
+TOP_SPEED_OSCILLATION = ParameterSet.of([
+    Parameter("oscillation_amplitude", "1", 0.10, 0.0, 0.5,
+              "drillid choice (the 5-15 % top-speed oscillations a top-drive diagnosis must "
+              "find)",
+              "amplitude of the top-speed oscillation as a fraction of omega"),
+    Parameter("oscillation_period_s", "s", 9.0, 0.1, 3600.0,
+              "drillid choice (about the field string's stick-slip period at 12.6 rad/s)",
+              "period of the top-speed oscillation"),
+])
 
 # Seed children: one independent stream per random ingredient, so changing e.g. the noise level
 # leaves eta and the channels unchanged.
@@ -208,6 +225,21 @@ def top_speed_signal(time: np.ndarray, omega: float, rng: np.random.Generator) -
     return omega * (1.0 + wander + ripple)
 
 
+def oscillating_top_speed(time: np.ndarray, omega: float, rng: np.random.Generator,
+                          oscillation: Mapping[str, float]) -> np.ndarray:
+    """Measured top speed [rad/s] oscillating as ``omega (1 + A sin(2 pi t / P + phi))``.
+
+    ``oscillation`` holds ``oscillation_amplitude`` (A, a fraction of ``omega``) and
+    ``oscillation_period_s`` (P), see :data:`TOP_SPEED_OSCILLATION`; the phase ``phi`` is drawn
+    from ``rng`` (so the record does not start on a node of the oscillation by construction).
+    There is no slow wander: the slow speed is ``omega`` up to a fraction of one period.
+    """
+    amplitude = float(oscillation["oscillation_amplitude"])
+    period = float(oscillation["oscillation_period_s"])
+    phase = rng.uniform(0.0, 2.0 * np.pi)
+    return omega * (1.0 + amplitude * np.sin(2.0 * np.pi * time / period + phase))
+
+
 def moving_average(values: np.ndarray, window: int) -> np.ndarray:
     """Centred moving average over ``window`` (odd) samples, shrinking at the ends."""
     if window <= 1:
@@ -292,19 +324,24 @@ def _hidden_effect(hidden: str | None,
 
 
 def input_signals(time: np.ndarray, omega: float, start_depth_m: float, seed: int,
-                  varied: Sequence[str] = ()) -> dict[str, np.ndarray]:
+                  varied: Sequence[str] = (),
+                  oscillation: Mapping[str, float] | None = None) -> dict[str, np.ndarray]:
     """The generated channels on the simulation grid ``time`` (pipeline step 1).
 
     Weight on bit and depth always vary, as a field record's do (:func:`wob_signal`,
     :func:`depth_signal`); the top speed is the constant ``omega`` unless ``varied`` (the hidden
-    effect's :attr:`~drillid.model.effects.Effect.varied_channels`) names it
-    (:func:`top_speed_signal`). Each random channel draws from its own child of ``seed``.
+    effect's :attr:`~drillid.model.effects.Effect.varied_channels`) names it: then it wanders
+    and ripples (:func:`top_speed_signal`), or oscillates when ``oscillation`` is given
+    (:func:`oscillating_top_speed`). Each random channel draws from its own child of ``seed``.
     """
     wob = wob_signal(time, np.random.default_rng(realization_seed(seed, _STREAM_WOB)))
     depth = depth_signal(time, wob, start_depth_m)
     if "top_speed_rad_s" in varied:
         top_rng = np.random.default_rng(realization_seed(seed, _STREAM_TOP))
-        top_speed = top_speed_signal(time, omega, top_rng)
+        if oscillation is not None:
+            top_speed = oscillating_top_speed(time, omega, top_rng, oscillation)
+        else:
+            top_speed = top_speed_signal(time, omega, top_rng)
     else:
         top_speed = np.full(time.size, omega)
     return {"wob_N": wob, "depth_m": depth, "top_speed_rad_s": top_speed}
@@ -430,6 +467,7 @@ def generate(
     warmup_s: float = DEFAULT_WARMUP_S,
     string: StringDescription | None = None,
     simulator: Simulator | None = None,
+    top_speed_oscillation: Mapping[str, float] | None = None,
 ) -> SyntheticRecord:
     """Generate a synthetic record of the field string with at most one hidden effect.
 
@@ -464,6 +502,11 @@ def generate(
     simulator
         A ready :class:`Simulator` for the right law (reuse it across calls to save the kernel
         load); built when None.
+    top_speed_oscillation
+        For a hidden effect that varies the top speed (``top_drive``): make it the pure
+        oscillation ``omega (1 + A sin(2 pi t / P + phi))`` instead of the wander and ripple;
+        keys of :data:`TOP_SPEED_OSCILLATION` (``oscillation_amplitude``,
+        ``oscillation_period_s``), missing ones at their defaults. None: wander and ripple.
 
     Returns
     -------
@@ -472,7 +515,8 @@ def generate(
     Raises
     ------
     ConfigError
-        For an unknown hidden effect, missing true values or an invalid number.
+        For an unknown hidden effect, missing true values or an invalid number, or a
+        ``top_speed_oscillation`` for a record whose top speed is constant.
     """
     eta_scale = _check_number("eta_scale", eta_scale, allow_zero=True)
     duration = _check_number("duration", duration)
@@ -498,7 +542,15 @@ def generate(
     end = int(math.floor(total / dt + 1e-9)) + 1
     eta = eta_signal(seed, eta_scale, dt, total, n_total)
     varied = effect.varied_channels if effect is not None else ()
-    signals = input_signals(sim_time, omega, float(string.length_m), seed, varied)
+    oscillation = None
+    if top_speed_oscillation is not None:
+        if "top_speed_rad_s" not in varied:
+            raise ConfigError(
+                "top_speed_oscillation needs a hidden effect that varies the top speed (e.g. "
+                f"top_drive); the hidden effect {hidden!r} keeps it constant"
+            )
+        oscillation = TOP_SPEED_OSCILLATION.resolve(top_speed_oscillation)
+    signals = input_signals(sim_time, omega, float(string.length_m), seed, varied, oscillation)
 
     model_law, simulated_law = record_laws(effect)
     window_signals = {"time_s": sim_time[start:end] - warmup_s,
@@ -530,7 +582,7 @@ def generate(
         sample_rate_hz=sample_rate_hz, smoothing_s=smoothing_s, window=window, noise=noise,
         warmup_s=warmup_s, string=string, simulator=simulator, law=model_law, values=values,
         varied_top_speed="top_speed_rad_s" in varied, driven="top_speed" in drive,
-        python_only=bool(law_values or hidden_values),
+        python_only=bool(law_values or hidden_values or oscillation), oscillation=oscillation,
     )
     return SyntheticRecord(
         frame=frame, truth=truth_result, law=model_law, values=values,
@@ -543,7 +595,8 @@ def _how_made(effect: Effect | None, *, seed: int, eta_scale: float, duration: f
               omega: float, sample_rate_hz: float, smoothing_s: float, window: int,
               noise: Mapping[str, float], warmup_s: float, string: StringDescription,
               simulator: Simulator, law: BitRockLaw, values: Mapping[str, float],
-              varied_top_speed: bool, driven: bool, python_only: bool) -> dict[str, Any]:
+              varied_top_speed: bool, driven: bool, python_only: bool,
+              oscillation: Mapping[str, float] | None = None) -> dict[str, Any]:
     """The plain-value description of a generated record (its data card's ``how_made``)."""
     hidden = effect.name if effect is not None else "none"
     command = (
@@ -556,14 +609,18 @@ def _how_made(effect: Effect | None, *, seed: int, eta_scale: float, duration: f
                    if k not in ("bit_speed_rad_s", "torque_on_bit_Nm") and v != DEFAULT_NOISE[k]}
     if python_only or warmup_s != DEFAULT_WARMUP_S or other_noise:
         command += "  (plus Python-only options: see the other entries)"
-    if varied_top_speed:
+    if varied_top_speed and oscillation is not None:
+        top_speed = (f"top_speed_rad_s: omega x (1 + {oscillation['oscillation_amplitude']:g} "
+                     f"sin(2 pi t / {oscillation['oscillation_period_s']:g} s + random phase)), "
+                     "no wander" + (", driving the string" if driven else ""))
+    elif varied_top_speed:
         top_speed = ("top_speed_rad_s: omega x (1 + 5 % wander + 2 % ripple at 0.25 Hz)"
                      + (", driving the string" if driven else ""))
     else:
         top_speed = "top_speed_rad_s: constant omega"
     artefact = (f"{effect.measurement_summary}; "
                 if effect is not None and effect.acts_on == "measurement" else "")
-    return {
+    described = {
         "generator": "drillid.synth.generate",
         "command": command,
         "drillid_version": __version__,
@@ -595,6 +652,10 @@ def _how_made(effect: Effect | None, *, seed: int, eta_scale: float, duration: f
             "speed about 0.9 rad/s); full stick phases come from the stiction effect"
         ),
     }
+    if varied_top_speed and oscillation is not None:
+        # Only records made with the option carry the key: other data cards are unchanged.
+        described["top_speed_oscillation"] = dict(oscillation)
+    return described
 
 
 def make_measurements(hidden: str | None = None, **options: Any) -> pd.DataFrame:

@@ -12,9 +12,10 @@ compared pair by pair. Where the response is regular (most speeds) gamma moves b
 where it is irregular (near 6 rad/s with eta, each realization's gamma is sensitive to any
 perturbation: it moves by 10-20 % between 2.5 and 1.25 ms too, so no step is "converged" there
 realization by realization) the answer is a distribution, and the test is statistical: per
-speed, the paired change of the mean gamma and of the exceedance fraction must be smaller than
-the Monte Carlo standard error of the 500-sample study at that speed, or not distinguishable
-from zero (within two paired standard errors: the irregular pairs scatter both ways).
+speed, the paired change of the mean gamma and of the exceedance fraction must lie inside the
+study's own 95 % Monte Carlo interval at that speed (1.96 standard errors of its 500-sample
+estimate: the accuracy the study states), or be indistinguishable from zero (within two paired
+standard errors: the irregular pairs scatter both ways).
 
 ``quick`` runs 3 speeds x 20 samples x 500 s: indicative only.
 """
@@ -41,6 +42,8 @@ MEMORY_TARGET_MB = 1024.0
 GAMMA_CHANGE_TARGET = 5e-4
 FORMER_DT = 0.005
 CHECK_SAMPLES = 50
+#: Half-width of a 95 % normal interval, in standard errors.
+Z95 = 1.96
 
 
 def _command(folder: Path, omega: str, samples: int, duration: float) -> list[str]:
@@ -99,10 +102,10 @@ def run(quick: bool = False) -> dict:
         pairs = len(group)
         paired_mean_se = float(mean_diff.std(ddof=1) / np.sqrt(pairs)) if pairs > 1 else 0.0
         paired_p_se = float(p_diff.std(ddof=1) / np.sqrt(pairs)) if pairs > 1 else 0.0
-        # Unchanged: the paired change is below the study's own Monte Carlo error, or not
+        # Unchanged: the paired change is inside the study's 95 % Monte Carlo interval, or not
         # distinguishable from zero (within two of its paired standard errors).
-        ratio = max(abs(delta_mean) / max(mean_se, 2 * paired_mean_se, 1e-12),
-                    abs(delta_p) / max(p_se, 2 * paired_p_se, 1e-12))
+        ratio = max(abs(delta_mean) / max(Z95 * mean_se, 2 * paired_mean_se, 1e-12),
+                    abs(delta_p) / max(Z95 * p_se, 2 * paired_p_se, 1e-12))
         worst_ratio = max(worst_ratio, ratio)
         per_speed.append({"omega": float(omega_value), "pairs": len(group),
                           "median_gamma_change": float(change[group.index].median()),
@@ -110,7 +113,8 @@ def run(quick: bool = False) -> dict:
                           "delta_mean_gamma": delta_mean, "mean_gamma_se": mean_se,
                           "delta_p_exceed": delta_p, "p_exceed_se": p_se,
                           "paired_mean_se": paired_mean_se, "paired_p_se": paired_p_se,
-                          "ratio_to_standard_error": ratio})
+                          "change_in_study_se": abs(delta_mean) / mean_se if mean_se > 0
+                          else 0.0, "ratio_to_allowed": ratio})
     regular = float((change <= GAMMA_CHANGE_TARGET).mean()) if len(change) else float("nan")
     flips = int(((paired["gamma"] > 0.5) != (paired["gamma_former"] > 0.5)).sum())
     load_end = os.getloadavg()[0]
@@ -133,7 +137,7 @@ def run(quick: bool = False) -> dict:
         {"metric": "pairs crossing gamma = 0.5 between the two steps", "value": flips,
          "unit": "-", "target": "-", "ok": True},
         {"metric": "largest change of mean gamma or P(gamma > 0.5) per speed, over max(study "
-                   "SE, 2 paired SE)", "value": worst_ratio, "unit": "-",
+                   "95 % half-width, 2 paired SE)", "value": worst_ratio, "unit": "-",
          "target": "<= 1", "ok": worst_ratio <= 1.0},
         {"metric": "load average (start, end)", "value": f"{load_start:.1f},{load_end:.1f}",
          "unit": "-", "target": f"< {workers} for timing", "ok": True},
@@ -141,7 +145,7 @@ def run(quick: bool = False) -> dict:
     return {"rows": rows, "quick": quick, "wall_s": wall, "realizations": realizations,
             "duration_s": duration, "dt_s": chosen_dt, "peak_memory_mb": memory_bound,
             "pairs_regular_fraction": regular, "threshold_flips": flips,
-            "worst_ratio_to_standard_error": worst_ratio, "per_speed": per_speed,
+            "worst_ratio_to_allowed": worst_ratio, "per_speed": per_speed,
             "step_choice": document.get("step_choice")}
 
 

@@ -8,7 +8,9 @@ its measured start-up and summary time), the same sub-sweep on a Dask LocalClust
 processes (1 thread each; realizations per second per worker beside the local pool's, and their
 ratio: the cost of sending tasks through a scheduler, as on a cluster of several machines), and
 the peak resident memory of the benchmark process plus its workers. The load average is reported
-because wall-time ratios are only meaningful on an otherwise idle machine.
+because wall-time ratios are only meaningful on an otherwise idle machine, and the scaling of a
+pure-Python burn on two processes beside the sweep's: the hardware's own ceiling at that moment
+(two vCPUs are not always two free cores).
 """
 
 from __future__ import annotations
@@ -70,6 +72,33 @@ def _dask_work(spec: SimulationSpec, tasks: list[Task], warm: list[Task], worker
             return time.perf_counter() - started, rows
         finally:
             executor.close()
+
+
+def _burn(count: int) -> float:
+    """CPU-bound pure-Python work (no memory traffic, no drillid): its wall time [s]."""
+    started = time.perf_counter()
+    total = 0
+    for k in range(count):
+        total += k * k
+    return time.perf_counter() - started
+
+
+def hardware_scaling(count: int = 5_000_000) -> float:
+    """How much faster two processes finish two equal burns than one process does both.
+
+    The ceiling of any 1 -> 2 worker scaling on this machine at this moment: on two
+    independent cores it is 2; on two hyperthreads of one core, or a host that gives the
+    second vCPU only part of a core, it is less.
+    """
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(2) as pool:
+        list(pool.map(_burn, [1000, 1000]))  # start both processes before the clock
+        one = _burn(count) + _burn(count)
+        started = time.perf_counter()
+        list(pool.map(_burn, [count, count]))
+        two = time.perf_counter() - started
+    return one / two
 
 
 def run(quick: bool = False) -> dict:
@@ -134,6 +163,7 @@ def run(quick: bool = False) -> dict:
     dask_per_worker = realizations * duration / 2000.0 / dask_work / 2
     dask_ratio = dask_per_worker / local_per_worker
     memory = _peak_memory_mb(2)
+    ceiling = hardware_scaling(2_000_000 if quick else 10_000_000)
     load_end = os.getloadavg()[0]
     rows = [
         {"metric": "throughput (2000-s realizations / s / core, CPU time)",
@@ -150,6 +180,10 @@ def run(quick: bool = False) -> dict:
          "value": end_to_end, "unit": "s", "target": "-", "ok": True},
         {"metric": "scaling 1 -> 2 workers", "value": scaling, "unit": "x",
          "target": f">= {SCALING_TARGET}", "ok": scaling >= SCALING_TARGET},
+        {"metric": "hardware ceiling: the same pure-Python burn, 2 processes vs 1",
+         "value": ceiling, "unit": "x", "target": "2 on two free cores", "ok": True},
+        {"metric": "scaling / hardware ceiling", "value": scaling / ceiling, "unit": "-",
+         "target": "~1", "ok": True},
         {"metric": "local pool, 2 workers: 2000-s realizations / s / worker",
          "value": local_per_worker, "unit": "1/s", "target": "-", "ok": True},
         {"metric": "Dask LocalCluster, 2 workers: 2000-s realizations / s / worker",
@@ -166,4 +200,5 @@ def run(quick: bool = False) -> dict:
     ]
     return {"rows": rows, "quick": quick, "duration_s": duration, "sub_sweep_speeds": grid,
             "sub_sweep_samples": samples, "work_s": work, "dask_work_s": dask_work,
-            "end_to_end_s": end_to_end, "start_up_s": overhead, "cores": available_cores()}
+            "end_to_end_s": end_to_end, "start_up_s": overhead, "cores": available_cores(),
+            "hardware_scaling": ceiling}

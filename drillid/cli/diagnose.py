@@ -131,6 +131,13 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
                    f"{c['cv_rmse_Nm']:.4g} N m, improvement {c['improvement']:+.1%}, "
                    f"{c['folds_improved']}/{c['n_folds']} folds, significant={c['significant']}"
                    f", identifiable={c['identifiable']}")
+        for channel, line in c.get("dynamic", {}).get("spectral_lines", {}).items():
+            # The spectral test can find an oscillating drive the slow-speed score misses.
+            if line["found"]:
+                click.echo(f"    found by the harmonic F-test: a line in {channel} at "
+                           f"{line['frequency_hz']:.4g} Hz (period {line['period_s']:.3g} s), "
+                           f"amplitude {line['relative_amplitude']:.1%} of the mean, F = "
+                           f"{line['f_statistic']:.4g} (threshold {line['f_threshold']:.3g})")
     verdict = payload["verdict"]
     click.echo(f"verdict: {verdict}")
     if verdict:

@@ -13,7 +13,8 @@ the two are then the same model, and depth is the physical coordinate of rock st
 Dynamic-level effects (``top_drive``) change the string's drive, not the law: the law-level
 fit is blind to them by construction. They are scored when the diagnosis is given the string
 that made the record (``string=``, ``--string``), on simulations of the string over the record
-(:mod:`drillid.diagnose.dynamic`: the slow bit speed per block, with the same significance rule);
+(:mod:`drillid.diagnose.dynamic`: the slow bit speed per block, with the same significance rule,
+and a harmonic F-test for a periodic line in the channel the effect varies, the top speed);
 without a string they are reported as *not scored*.
 
 Identifiability
@@ -463,9 +464,17 @@ class Diagnosis:
                 f"{details['window_s']:.3g} s, simulated with the calibrated law vs measured) "
                 f"and improves {result['folds_improved']} of {result['n_folds']} blocks by "
                 f"more than {self.threshold:.0%}")
-        text += (" (significant)." if result["significant"] else
+        text += (" (significant)." if result["significant_slow_speed"] else
                  f" (not significant: the rule asks more than {self.threshold:.0%} overall and "
                  f"at least {result['folds_required']} improved blocks).")
+        for channel, line in details["spectral_lines"].items():
+            # The spectral test sees an oscillating drive the slow speed averages out.
+            if line["found"]:
+                text += (f" The harmonic F-test finds a periodic line in {channel}: "
+                         f"{line['reason']}, so the drive varies (significant by the spectral "
+                         "test).")
+            else:
+                text += f" Harmonic F-test of {channel}: {line['reason']}."
         text += " The law-level error is unchanged: the effect acts on the string's drive."
         if not result["identifiable"]:
             text += " Not identifiable from these data: " + "; ".join(result["reasons"]) + "."
@@ -480,6 +489,8 @@ class Diagnosis:
             "folds_required": result["folds_required"],
             "n_folds": result["n_folds"],
             "significant": result["significant"],
+            "significant_slow_speed": result["significant_slow_speed"],
+            "found_by": result["found_by"],
             "identifiable": result["identifiable"],
             "parameters": {},
             "level": effect.level,

@@ -23,11 +23,28 @@ blocks by more than the threshold. The first and last half window are left out (
 average is one-sided there). Nothing is fitted at this level (``top_drive`` has no parameters),
 so there is no training set to hold out.
 
+The spectral test
+-----------------
+The slow speed averages out a drive that *oscillates* with a period near the stick-slip period
+(between half and twice it, say) without wandering: that drive changes the cycles, not the
+slow speed, and the block errors miss it. Each channel the effect varies
+(:attr:`~drillid.model.effects.base.Effect.varied_channels`: the top speed) is therefore also
+tested for a periodic line that is not a harmonic of the stick-slip frequency, by Thomson's
+multitaper harmonic F-test at a false-alarm rate of :data:`~drillid.diagnose.spectral.FALSE_ALARM`
+per record, corrected for the number of frequencies tested
+(:func:`drillid.diagnose.spectral.detect_line`). The stick-slip frequency is the dominant one of
+the measured bit speed, refined to the record's resolution. A line found makes the effect
+significant (``found_by`` names the tests that fired: ``"slow_speed"``, ``"spectral_line"``);
+its frequency, amplitude and F statistic are reported, with the bit-speed residual's line at
+the same frequency (measured minus simulated with the model's drive: F and amplitude there,
+one frequency, so uncorrected), which says whether the bit follows the drive's oscillation.
+
 Identifiability
 ---------------
 An effect that changes the simulated slow speed by less than :data:`INERT_FRACTION` of Omega
-(RMS over the record) does nothing on these data, e.g. a top speed that is constant up to its
-sensor noise: it is reported as not identifiable, whatever the block errors say.
+(RMS over the record) and whose channels carry no line does nothing on these data, e.g. a top
+speed that is constant up to its sensor noise: it is reported as not identifiable, whatever
+the block errors say.
 """
 
 from __future__ import annotations
@@ -44,6 +61,7 @@ import pandas as pd
 from drillid.data.checks import fill_gaps
 from drillid.data.load import Measurements
 from drillid.diagnose.crossval import IMPROVEMENT_THRESHOLD, significance
+from drillid.diagnose.spectral import FALSE_ALARM, detect_line, harmonic_f_test, refine_peak
 from drillid.errors import ConfigError, DataError
 from drillid.model.effects import get_effect
 from drillid.model.law import BitRockLaw
@@ -51,7 +69,8 @@ from drillid.model.law import BitRockLaw
 logger = logging.getLogger(__name__)
 
 __all__ = ["INERT_FRACTION", "SLOW_WINDOW_PERIODS", "RecordSimulation", "dominant_period",
-           "score_dynamic_effect", "simulate_record", "slow_speed"]
+           "score_dynamic_effect", "simulate_record", "slow_speed", "spectral_lines",
+           "stick_slip_frequency"]
 
 #: Width of the slow-speed moving average, in dominant periods of the measured bit speed.
 SLOW_WINDOW_PERIODS = 3.0
@@ -61,6 +80,8 @@ INERT_FRACTION = 1e-3
 DEFAULT_WARMUP_S = 100.0
 #: Band searched for the dominant stick-slip frequency [Hz].
 _PERIOD_BAND_HZ = (0.02, 5.0)
+#: Segment of the Welch estimate of the dominant period [s] (its bins are 1 / 64 Hz).
+_WELCH_SEGMENT_S = 64.0
 
 
 @dataclass
@@ -171,12 +192,65 @@ def dominant_period(speed: np.ndarray, rate_hz: float) -> float:
     """Period [s] of the strongest line of the bit speed's spectrum (Welch, 64-s segments)."""
     from scipy.signal import welch
 
-    segment = int(min(speed.size, round(64.0 * rate_hz)))
+    segment = int(min(speed.size, round(_WELCH_SEGMENT_S * rate_hz)))
     frequency, density = welch(speed - speed.mean(), fs=rate_hz, nperseg=segment)
     band = (frequency >= _PERIOD_BAND_HZ[0]) & (frequency <= _PERIOD_BAND_HZ[1])
     if not band.any() or not np.any(density[band] > 0):
         raise DataError("the bit speed has no oscillation between 0.02 and 5 Hz to average over")
     return float(1.0 / frequency[band][np.argmax(density[band])])
+
+
+def stick_slip_frequency(speed: np.ndarray, rate_hz: float) -> float:
+    """The stick-slip frequency [Hz]: :func:`dominant_period`'s line refined to the record's
+    resolution (the multitaper peak within one Welch bin of it)."""
+    coarse = 1.0 / dominant_period(speed, rate_hz)
+    welch_bin = rate_hz / min(speed.size, round(_WELCH_SEGMENT_S * rate_hz))
+    return refine_peak(speed, rate_hz, coarse, welch_bin)
+
+
+def spectral_lines(signals: Mapping[str, np.ndarray], residual: np.ndarray, rate_hz: float,
+                   stick_slip_hz: float, false_alarm: float = FALSE_ALARM
+                   ) -> dict[str, dict[str, Any]]:
+    """The line test of each channel in ``signals`` (module docstring, *The spectral test*).
+
+    Parameters
+    ----------
+    signals
+        Gap-free channels by canonical name (the effect's varied channels: the top speed).
+    residual
+        Measured minus simulated bit speed with the model's own drive, on the same grid.
+    rate_hz
+        Sample rate [Hz].
+    stick_slip_hz
+        The stick-slip frequency, whose harmonics are not tested.
+    false_alarm
+        False-alarm rate per record and channel.
+
+    Returns
+    -------
+    dict
+        By channel: :meth:`~drillid.diagnose.spectral.LineDetection.to_dict` plus
+        ``bit_speed_residual`` (``f_statistic``, ``p_value``, ``amplitude_rad_s`` of the
+        residual's line at the channel's line frequency; None when no frequency was tested).
+    """
+    tests: dict[str, dict[str, Any]] = {}
+    spectrum = None
+    for channel, signal in signals.items():
+        line = detect_line(signal, rate_hz, stick_slip_hz, channel=channel,
+                           false_alarm=false_alarm)
+        entry = line.to_dict()
+        entry["bit_speed_residual"] = None
+        if math.isfinite(line.frequency_hz):
+            if spectrum is None:
+                spectrum = harmonic_f_test(residual, rate_hz)
+            at = int(np.argmin(np.abs(spectrum.frequency_hz - line.frequency_hz)))
+            statistic = float(spectrum.f_statistic[at])
+            entry["bit_speed_residual"] = {
+                "f_statistic": statistic, "p_value": spectrum.p_value(statistic),
+                "amplitude_rad_s": float(spectrum.amplitude[at]),
+            }
+        tests[channel] = entry
+    return tests
 
 
 def slow_speed(speed: np.ndarray, window: int) -> np.ndarray:
@@ -188,7 +262,8 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
                          values: Mapping[str, float], string: Any,
                          blocks: Sequence[tuple[float, float]],
                          threshold: float = IMPROVEMENT_THRESHOLD,
-                         simulator: Any | None = None) -> dict[str, Any]:
+                         simulator: Any | None = None,
+                         false_alarm: float = FALSE_ALARM) -> dict[str, Any]:
     """Score the dynamic-level effect ``name`` against the model's own drive (module docstring).
 
     Parameters
@@ -207,13 +282,18 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
         The significance threshold.
     simulator
         A :class:`~drillid.simulate.runner.Simulator` for ``law`` (reused for both runs).
+    false_alarm
+        False-alarm rate per record of the spectral line test.
 
     Returns
     -------
     dict
-        ``improvement``, the rule's fields (``fold_improvements``, ``folds_improved``...),
-        ``significant``, ``identifiable`` with ``reasons``, ``details`` (window, block errors,
-        the effect's RMS change of the slow speed) and ``series`` (numpy arrays: ``time`` and
+        ``improvement``, the slow-speed rule's fields (``fold_improvements``,
+        ``folds_improved``...), ``significant_slow_speed`` (that rule's answer), ``found_by``
+        (the tests that fired: ``"slow_speed"``, ``"spectral_line"``), ``significant`` (any
+        did), ``identifiable`` with ``reasons``, ``details`` (window, block errors, the
+        effect's RMS change of the slow speed, the stick-slip frequency and
+        ``spectral_lines``, :func:`spectral_lines`) and ``series`` (numpy arrays: ``time`` and
         the slow speeds ``measured``, ``without``, ``with``, NaN where the window is
         incomplete; for figures, not for JSON).
     """
@@ -251,13 +331,25 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
     rule = significance(np.array(errors["without"]), np.array(errors["with"]),
                         np.array(counts), threshold)
     change = float(np.sqrt(np.mean((slow["with"][complete] - slow["without"][complete])**2)))
+    stick_slip_hz = stick_slip_frequency(measured, rate)
+    lines = spectral_lines(record_signals(data, get_effect(name).varied_channels),
+                           measured - without.bit_speed, rate, stick_slip_hz, false_alarm)
+    found_by = (["slow_speed"] if rule["significant"] else []) + (
+        ["spectral_line"] if any(line["found"] for line in lines.values()) else [])
     reasons = []
-    if change < INERT_FRACTION * without.omega:
+    if change < INERT_FRACTION * without.omega and "spectral_line" not in found_by:
         reasons.append(
             f"it changes the simulated slow bit speed by {change:.2g} rad/s RMS, less than "
-            f"{INERT_FRACTION:.1%} of Omega: it does nothing on these data")
+            f"{INERT_FRACTION:.1%} of Omega, and its channels carry no line: it does nothing "
+            "on these data")
+    logger.info("dynamic %s: slow-speed improvement %.3g (significant %s); line test %s",
+                name, rule["improvement"], rule["significant"],
+                "; ".join(line["reason"] for line in lines.values()) or "not applicable")
     return {
         **rule,
+        "significant_slow_speed": rule["significant"],
+        "significant": bool(found_by),
+        "found_by": found_by,
         "identifiable": not reasons,
         "reasons": reasons,
         "details": {
@@ -269,6 +361,8 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
             "block_rms_with_rad_s": np.sqrt(errors["with"]).tolist(),
             "slow_speed_change_rms_rad_s": change,
             "drive_without": drive or ["constant"],
+            "stick_slip_frequency_hz": stick_slip_hz,
+            "spectral_lines": lines,
         },
         "series": {"time": time, **slow},
     }

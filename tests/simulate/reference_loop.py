@@ -50,6 +50,7 @@ def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, 
     lo, hi = -math.inf, math.inf
     evaluations, converged = 0, False
     step = step_before = math.inf
+    t_before = slope_before = math.nan
     while evaluations < max_iter:
         r, slope, w, a, tob = (float(v) for v in kernels.residual(
             t, w_star, a_star, z, params, constants))
@@ -65,7 +66,9 @@ def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, 
         ok = math.isfinite(r) and math.isfinite(slope) and slope > 0.0
         new = t - r / slope if ok else math.nan
         step_before = step
+        newton = True
         if not (lo < new < hi) or abs(new - t) > 0.5 * abs(step_before):
+            newton = False
             if math.isfinite(lo) and math.isfinite(hi):
                 new = 0.5 * (lo + hi)
             elif math.isfinite(r):
@@ -76,6 +79,15 @@ def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, 
         if new == t:
             converged = True
             break
+        if newton and math.isfinite(t_before):
+            curvature = abs((slope - slope_before) / (t - t_before))
+            if 0.5 * curvature * step * step <= 0.01 * rtol * (1.0 + abs(new)):
+                w += constants[0] * step
+                a += constants[1] * step
+                tob += (slope - 1.0) * step
+                r, t, converged = 0.0, new, True
+                break
+        t_before, slope_before = t, slope
         t = new
     return t, r, w, a, tob, evaluations, converged
 

@@ -18,6 +18,10 @@ Identifiability
 ---------------
 Needs a top-speed channel whose variation is larger than its noise; glitches of that channel
 (common in the lab record) must be masked or filled first, or they are fed into the string.
+The diagnosis (:mod:`drillid.diagnose.dynamic`) finds a slowly varying drive in the slow bit
+speed, and a top speed oscillating near the stick-slip period, which the slow speed averages
+out, by a harmonic F-test on the top-speed channel (:mod:`drillid.diagnose.spectral`).
+Synthetic records make either (:func:`drillid.synth.generate`, ``top_speed_oscillation``).
 """
 
 from __future__ import annotations
