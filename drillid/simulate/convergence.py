@@ -15,8 +15,13 @@ the string, law, parameter values and top speeds at hand:
    (Eq. 16, relative to ``max(gamma_ref, GAMMA_FLOOR)``) and stick-slip period are within
    ``tolerance`` (0.05 %) of the reference at every checked speed is the answer.
 
-The check runs the deterministic law (eta = 0) over ``duration`` seconds at each speed. It is
-cached by structure: a JSON file under the kernel cache, keyed by the string's structure key,
+The check runs the deterministic law (eta = 0) over ``duration`` seconds at each speed. With eta
+the response near the low end of the paper's range is irregular: a realization's gamma there
+moves by 10-20 % for any change of step, even between 2.5 and 1.25 ms, so no step converges
+realization by realization and the stochastic answer is a distribution. Case STUDY of
+``drillid bench`` checks that distribution: on the paper's full study the 20-ms step changes no
+speed's P(gamma > 0.5) and moves the mean gamma by at most 0.09 % (at 10 rad/s), inside the
+500-sample study's 95 % Monte Carlo interval. The check is cached by structure: a JSON file under the kernel cache, keyed by the string's structure key,
 the law's structure and values, the scheme, the speeds, the intervals and the tolerance, so it
 costs a few seconds once and nothing afterwards.
 
