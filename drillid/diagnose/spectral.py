@@ -50,6 +50,7 @@ motion, and a diagnosis must not name an effect that does nothing.
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from collections.abc import Sequence
@@ -197,6 +198,17 @@ def _check_signal(signal: np.ndarray, rate_hz: float) -> np.ndarray:
     return values
 
 
+@functools.lru_cache(maxsize=8)
+def _tapers(n: int, time_bandwidth: float, n_tapers: int) -> np.ndarray:
+    """Unit-energy Slepian tapers, cached: computing them costs about a second for a 300-s
+    record at 50 Hz, and a diagnosis tests several channels of the same length."""
+    from scipy.signal.windows import dpss
+
+    tapers = dpss(n, time_bandwidth, n_tapers, norm=2)
+    tapers.setflags(write=False)
+    return tapers
+
+
 def harmonic_f_test(signal: np.ndarray, rate_hz: float, *,
                     time_bandwidth: float = TIME_BANDWIDTH, pad: int = PAD) -> HarmonicSpectrum:
     """Thomson's harmonic F-test of ``signal`` at every frequency of a padded grid.
@@ -224,7 +236,6 @@ def harmonic_f_test(signal: np.ndarray, rate_hz: float, *,
         For a time-bandwidth that gives fewer than 2 tapers or more than the record allows.
     """
     from scipy.signal import detrend
-    from scipy.signal.windows import dpss
 
     values = _check_signal(signal, rate_hz)
     n = values.size
@@ -232,7 +243,7 @@ def harmonic_f_test(signal: np.ndarray, rate_hz: float, *,
     if n_tapers < 2 or time_bandwidth >= n / 2:
         raise ConfigError(f"time_bandwidth {time_bandwidth!r} gives {n_tapers} tapers for "
                           f"{n} samples; use 1.5 <= NW < {n / 2:g}")
-    tapers = dpss(n, time_bandwidth, n_tapers, norm=2)
+    tapers = _tapers(n, float(time_bandwidth), n_tapers)
     # U_k: the tapers' sums, the transfer of a line at its own frequency (odd tapers ~ 0).
     sums = tapers.sum(axis=1)
     size = 1 << int(math.ceil(math.log2(max(pad, 1) * n)))

@@ -21,9 +21,10 @@ moves by 10-20 % for any change of step, even between 2.5 and 1.25 ms, so no ste
 realization by realization and the stochastic answer is a distribution. Case STUDY of
 ``drillid bench`` checks that distribution: on the paper's full study the 20-ms step changes no
 speed's P(gamma > 0.5) and moves the mean gamma by at most 0.09 % (at 10 rad/s), inside the
-500-sample study's 95 % Monte Carlo interval. The check is cached by structure: a JSON file under the kernel cache, keyed by the string's structure key,
-the law's structure and values, the scheme, the speeds, the intervals and the tolerance, so it
-costs a few seconds once and nothing afterwards.
+500-sample study's 95 % Monte Carlo interval. The check is cached by structure: a JSON file
+under the kernel cache, keyed by the string's structure key, the law's structure and values,
+the scheme, the speeds, the intervals and the tolerance, so it costs a few seconds once and
+nothing afterwards.
 
 >>> from drillid.model.params_io import ModelParameters
 >>> from drillid.model.string import StringDescription

@@ -13,6 +13,7 @@ import math
 import pytest
 
 from drillid.bench import CASES, ON_REQUEST
+from drillid.bench.realization import SHARE_TOLERANCE
 
 ROW_KEYS = {"metric", "value", "unit", "target", "ok"}
 
@@ -70,7 +71,7 @@ def test_realization_case_splits_the_time_into_measured_stages() -> None:
         assert set(stages) == {"eta", "inputs", "kernel", "metrics", "parquet", "overhead"}
         for name, value in stages.items():
             assert math.isfinite(value) and value > 0, name
-        assert sum(stages.values()) / total == pytest.approx(1.0, abs=0.02)
+        assert sum(stages.values()) / total == pytest.approx(1.0, abs=SHARE_TOLERANCE)
         # The kernel's time is its own measurement: one timed call per realization, whose
         # per-repeat means give the stage, never the remainder of the end-to-end time.
         calls = measured["kernel_calls_s"]
