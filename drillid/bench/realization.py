@@ -56,11 +56,10 @@ SPEEDS = (12.6, 20.5)
 REFERENCE_DURATION_S = 2000.0
 #: The issue's floor: 10 modes x 100 000 steps in "a few" (here 3) milliseconds per run.
 FLOOR_NS_PER_MODE_STEP = 3.0e-3 / (10 * 100_000) * 1e9
-#: Tolerance on the sum of the shares (they add up to one unless a stage is mismeasured). The
-#: kernel's stage is a median over repeats, the total a mean: on a loaded 2-core machine they
-#: drift apart by up to 4 % of a 70-ms realization (1.04 measured in a CI run beside other
-#: tests), while leaving out the smallest stage that matters (metrics) would move it by 5 %.
-SHARE_TOLERANCE = 0.045
+#: Tolerance on the sum of the shares. Each stage is a median over repeats, and medians do not
+#: add up exactly: on an idle machine they do within 2 %; beside other work (a CI run) they
+#: drifted by 4 % of a 70-ms realization. The row is a sanity check of an idle measurement.
+SHARE_TOLERANCE = 0.02
 #: The compute stages timed one by one, in the order a realization runs them.
 COMPUTE_STAGES = ("eta", "inputs", "kernel", "metrics")
 STAGE_LABELS = {
