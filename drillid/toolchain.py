@@ -13,9 +13,14 @@ from __future__ import annotations
 import os
 import shlex
 import shutil
+import subprocess
+import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
-__all__ = ["find_compiler", "jit_dir", "kernel_cache_dir"]
+from drillid.errors import CompileError
+
+__all__ = ["build_shared_library", "find_compiler", "jit_dir", "kernel_cache_dir"]
 
 
 def kernel_cache_dir() -> Path:
@@ -43,3 +48,38 @@ def find_compiler() -> str | None:
         if shutil.which(candidate):
             return candidate
     return None
+
+
+def build_shared_library(sources: Mapping[str, str], main: str, compiler: str,
+                         flags: Sequence[str], path: Path, what: str,
+                         timeout_s: float = 600.0) -> None:
+    """Compile ``main`` (one of ``sources``: file name -> text) into the library ``path``.
+
+    The files are written to a temporary folder beside ``path`` and the library is renamed into
+    place (atomic: a process loading it, on this machine or through a cache folder shared with
+    others, sees either no file or the complete one).
+
+    Raises
+    ------
+    CompileError
+        When the compiler cannot be run or fails; the message names ``what`` was built, the
+        command and the compiler's last output.
+    """
+    with tempfile.TemporaryDirectory(dir=path.parent) as build:
+        build_path = Path(build)
+        for name, text in sources.items():
+            (build_path / name).write_text(text)
+        output = build_path / "library.so"
+        command = [*shlex.split(compiler), *flags, main, "-o", str(output), "-lm"]
+        try:
+            completed = subprocess.run(
+                command, cwd=build_path, capture_output=True, text=True, timeout=timeout_s
+            )
+        except (OSError, subprocess.TimeoutExpired) as error:
+            raise CompileError(f"running the C compiler {compiler!r} failed: {error}") from None
+        if completed.returncode != 0:
+            raise CompileError(
+                f"the C compiler failed on {what} ({' '.join(command)}):\n"
+                f"{completed.stderr[-2000:]}"
+            )
+        os.replace(output, path)

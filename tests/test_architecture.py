@@ -20,7 +20,7 @@ BASE = {"drillid", "errors", "parameters", "serialize", "toolchain", "resources"
 LIBRARY = ["data", "model", "simulate", "identify", "synth", "diagnose", "sweep", "design"]
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
-    "toolchain": set(),
+    "toolchain": {"errors"},
     "parameters": {"errors"},
     "serialize": {"errors"},
     "resources": {"errors"},

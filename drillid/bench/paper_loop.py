@@ -24,11 +24,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import math
-import os
-import shlex
-import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -41,7 +37,7 @@ from drillid.errors import CompileError, ConfigError, IntegratorBlowUpError, Sim
 from drillid.model.law import BitRockLaw
 from drillid.model.string import StringDescription
 from drillid.simulate.metrics import ResponseMetrics, analyse
-from drillid.toolchain import find_compiler, kernel_cache_dir
+from drillid.toolchain import build_shared_library, find_compiler, kernel_cache_dir
 
 __all__ = ["CFLAGS", "PaperReferenceResult", "load_library", "run_paper_reference"]
 
@@ -163,24 +159,9 @@ def load_library() -> ctypes.CDLL:
 
 
 def _build(source: str, compiler: str, path: Path) -> None:
-    """Compile ``source`` into ``path``, renamed into place so no reader sees half a file."""
-    with tempfile.TemporaryDirectory(dir=path.parent) as build:
-        build_path = Path(build)
-        (build_path / "paper_loop.c").write_text(source)
-        output = build_path / "paper_loop.so"
-        command = [*shlex.split(compiler), *CFLAGS, "paper_loop.c", "-o", str(output), "-lm"]
-        try:
-            completed = subprocess.run(
-                command, cwd=build_path, capture_output=True, text=True, timeout=300
-            )
-        except (OSError, subprocess.TimeoutExpired) as error:
-            raise CompileError(f"running the C compiler {compiler!r} failed: {error}") from None
-        if completed.returncode != 0:
-            raise CompileError(
-                f"the C compiler failed on the B1 reference ({' '.join(command)}):\n"
-                f"{completed.stderr[-2000:]}"
-            )
-        os.replace(output, path)
+    """Compile ``source`` into ``path`` (renamed into place so no reader sees half a file)."""
+    build_shared_library({"paper_loop.c": source}, "paper_loop.c", compiler, CFLAGS, path,
+                         "the B1 reference", timeout_s=300.0)
 
 
 def run_paper_reference(

@@ -17,8 +17,6 @@ import fcntl
 import hashlib
 import logging
 import os
-import shlex
-import subprocess
 import sys
 import tempfile
 import time
@@ -33,7 +31,7 @@ import numpy as np
 
 from drillid.errors import CompileError
 from drillid.simulate.schemes import Kernels
-from drillid.toolchain import find_compiler, kernel_cache_dir
+from drillid.toolchain import build_shared_library, find_compiler, kernel_cache_dir
 
 logger = logging.getLogger(__name__)
 
@@ -137,25 +135,8 @@ def compile_kernels(kernels: Kernels) -> CompiledKernels:
 
 def _build_library(source: str, driver: str, compiler: str, library_path: Path) -> None:
     """Compile ``driver`` (which includes ``source``) into ``library_path``."""
-    with tempfile.TemporaryDirectory(dir=library_path.parent) as build:
-        build_path = Path(build)
-        (build_path / "drillid_kernels.c").write_text(source)
-        (build_path / "driver.c").write_text(driver)
-        output = build_path / "library.so"
-        command = [*shlex.split(compiler), *CFLAGS, "driver.c", "-o", str(output), "-lm"]
-        try:
-            completed = subprocess.run(
-                command, cwd=build_path, capture_output=True, text=True, timeout=600
-            )
-        except (OSError, subprocess.TimeoutExpired) as error:
-            raise CompileError(f"running the C compiler {compiler!r} failed: {error}") from None
-        if completed.returncode != 0:
-            raise CompileError(
-                f"the C compiler failed ({' '.join(command)}):\n{completed.stderr[-2000:]}"
-            )
-        # Atomic: a process loading the library (on this machine or, with a shared cache
-        # folder, another one) sees either no file or the complete one.
-        os.replace(output, library_path)
+    build_shared_library({"drillid_kernels.c": source, "driver.c": driver}, "driver.c",
+                         compiler, CFLAGS, library_path, "the integrator kernels")
 
 
 @contextmanager
