@@ -68,3 +68,15 @@ def test_a_time_step_beyond_the_accuracy_limit_is_refused() -> None:
     result = _run("simulate", *SHORT, "--dt", "5")
     assert_clean_error(result, "--dt", "ConfigError")
     assert "regime" not in result.output  # nothing was simulated
+
+
+@pytest.mark.parametrize(("value", "words"), [
+    ("fast", ("'fast' is neither a number of seconds nor 'auto'",)),
+    ("-0.01", ("positive number of seconds",)),
+    ("nan", ("positive number of seconds",)),
+])
+def test_a_time_step_that_is_not_a_step_or_auto_is_refused(value: str, words) -> None:
+    # Refused while the options are parsed: nothing is simulated, no folder is made.
+    for arguments in (["simulate", *SHORT], ["sweep", "--duration", "20", "--out", "unused"]):
+        result = _run(*arguments, "--dt", value)
+        assert_clean_error(result, "--dt", *words)
