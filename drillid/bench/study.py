@@ -148,8 +148,3 @@ def run(quick: bool = False) -> dict:
             "worst_ratio_to_allowed": worst_ratio, "per_speed": per_speed,
             "step_choice": document.get("step_choice")}
 
-
-def _seed(omega_index: int, sample: int):
-    from drillid.model.gaussian import realization_seed
-
-    return realization_seed(0, omega_index, sample)
