@@ -75,28 +75,27 @@ class CommonRandomSampler:
         self._specs: dict[tuple, object] = {}
         self._dt: float | None = None
 
+    def _config(self, values: Mapping[str, float], dt: float | str) -> SweepConfig:
+        psd = self.parameters.psd
+        if self.psd_scale != 1.0:
+            scaled = {**psd.values, "scale": psd.values.get("scale", 1.0) * self.psd_scale}
+            psd = type(psd).from_values(scaled)
+        return SweepConfig(string=self.string, law=self.parameters.law, values=dict(values),
+                           psd=psd, omegas=[1.0], samples=1, duration=self.duration,
+                           root_seed=self.root_seed, step_speeds=self.step_speeds, dt=dt)
+
+    def _step(self) -> float:
+        """The time step of every design point, checked once for the base values: a check per
+        design value would cost more than the realizations it serves."""
+        if self._dt is None:
+            self._dt = float(self._config(self.parameters.values, "auto").dt)
+        return self._dt
+
     def _spec(self, changes: Mapping[str, float]):
         key = tuple(sorted(changes.items()))
         if key not in self._specs:
-            values = dict(self.parameters.values)
-            values.update(changes)
-            psd = self.parameters.psd
-            if self.psd_scale != 1.0:
-                scaled = {**psd.values, "scale": psd.values.get("scale", 1.0) * self.psd_scale}
-                psd = type(psd).from_values(scaled)
-            # The step is checked once (for the base values): a check per design value would
-            # cost more than the realizations it serves.
-            config = SweepConfig(string=self.string, law=self.parameters.law,
-                                 values=self.parameters.values if self._dt is None else values,
-                                 psd=psd, omegas=[1.0], samples=1, duration=self.duration,
-                                 root_seed=self.root_seed, step_speeds=self.step_speeds,
-                                 dt="auto" if self._dt is None else self._dt)
-            if self._dt is None:
-                self._dt = float(config.dt)
-                config = SweepConfig(string=self.string, law=self.parameters.law, values=values,
-                                     psd=psd, omegas=[1.0], samples=1, duration=self.duration,
-                                     root_seed=self.root_seed, dt=self._dt)
-            self._specs[key] = config.simulation_spec()
+            values = {**self.parameters.values, **changes}
+            self._specs[key] = self._config(values, self._step()).simulation_spec()
         return self._specs[key]
 
     def gammas(self, omega: float, n: int, changes: Mapping[str, float] | None = None
