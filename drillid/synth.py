@@ -582,7 +582,7 @@ def generate(
         sample_rate_hz=sample_rate_hz, smoothing_s=smoothing_s, window=window, noise=noise,
         warmup_s=warmup_s, string=string, simulator=simulator, law=model_law, values=values,
         varied_top_speed="top_speed_rad_s" in varied, driven="top_speed" in drive,
-        python_only=bool(law_values or hidden_values or oscillation), oscillation=oscillation,
+        python_only=bool(hidden_values), oscillation=oscillation, law_values=law_values,
     )
     return SyntheticRecord(
         frame=frame, truth=truth_result, law=model_law, values=values,
@@ -596,8 +596,14 @@ def _how_made(effect: Effect | None, *, seed: int, eta_scale: float, duration: f
               noise: Mapping[str, float], warmup_s: float, string: StringDescription,
               simulator: Simulator, law: BitRockLaw, values: Mapping[str, float],
               varied_top_speed: bool, driven: bool, python_only: bool,
-              oscillation: Mapping[str, float] | None = None) -> dict[str, Any]:
-    """The plain-value description of a generated record (its data card's ``how_made``)."""
+              oscillation: Mapping[str, float] | None = None,
+              law_values: Mapping[str, float] | None = None) -> dict[str, Any]:
+    """The plain-value description of a generated record (its data card's ``how_made``).
+
+    Its ``command`` makes the record again; ``law_values`` and ``oscillation`` appear in it as
+    ``--law-values`` and ``--top-oscillation``, and ``python_only`` marks what the command
+    cannot say (``hidden_values``).
+    """
     hidden = effect.name if effect is not None else "none"
     command = (
         f"drillid synth --hidden {hidden} --out FILE --seed {seed} "
@@ -605,6 +611,14 @@ def _how_made(effect: Effect | None, *, seed: int, eta_scale: float, duration: f
         f"--sample-rate {sample_rate_hz:g} --smoothing {smoothing_s:g} "
         f"--speed-noise {noise['bit_speed_rad_s']:g} --torque-noise {noise['torque_on_bit_Nm']:g}"
     )
+    # repr(float) is the shortest text that reads back as the same number, so the command
+    # makes the same law and top speed (":g" would round them to six digits).
+    if law_values:
+        assignments = ",".join(f"{name}={float(value)!r}" for name, value in law_values.items())
+        command += f" --law-values '{assignments}'"
+    if varied_top_speed and oscillation is not None:
+        command += (f" --top-oscillation {float(oscillation['oscillation_amplitude'])!r}:"
+                    f"{float(oscillation['oscillation_period_s'])!r}")
     other_noise = {k: v for k, v in noise.items()
                    if k not in ("bit_speed_rad_s", "torque_on_bit_Nm") and v != DEFAULT_NOISE[k]}
     if python_only or warmup_s != DEFAULT_WARMUP_S or other_noise:

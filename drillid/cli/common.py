@@ -25,7 +25,7 @@ from typing import Any
 import click
 from click.core import ParameterSource
 
-from drillid.errors import DrillidError
+from drillid.errors import ConfigError, DrillidError
 from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 from drillid.serialize import write_json
 
@@ -33,8 +33,8 @@ __all__ = [
     "DEFAULT_PARAMS", "DEFAULT_STRING", "LAB_DATA_VARIABLE", "DrillidCommandError",
     "check_output_file", "check_output_folder", "effect_file_option", "executor_options",
     "find_checkout", "json_option", "lab_data_folder", "lab_data_option", "out_file_option",
-    "page_default", "params_option", "parse_range", "parse_smoothing", "quick_option",
-    "record_options",
+    "page_default", "params_option", "parse_assignments", "parse_range", "parse_smoothing",
+    "quick_option", "record_options",
     "renamed_option", "report_option", "reports_errors", "run_options",
     "severity_threshold_option", "smoothing_option",
     "speed_option", "speed_range_option", "string_option", "write_json",
@@ -508,6 +508,49 @@ def smoothing_option() -> Callable:
         callback=lambda _context, _param, value: parse_smoothing(value),
         help="Speed smoothing and acceleration estimate: auto (a Savitzky-Golay window chosen "
              "from the record by the fit), none (speed as given), or a window in seconds.")
+
+
+def parse_assignments(text: str | None, option: str) -> dict[str, float] | None:
+    """``'b2=1.5,b3=1.0'`` -> ``{"b2": 1.5, "b3": 1.0}``: the NAME=VALUE list of an option.
+
+    Empty items (a trailing comma) are skipped. Whether the names exist is left to the caller,
+    which knows the parameters they must belong to.
+
+    Parameters
+    ----------
+    text
+        The option's value as typed, or None when the option was not given.
+    option
+        The option's flag (e.g. ``"--law-values"``), named in the error messages.
+
+    Returns
+    -------
+    dict of str to float, or None
+        The values by name (a repeated name keeps its last value); None when ``text`` is None.
+
+    Raises
+    ------
+    ConfigError
+        For an item without ``=``, without a name, or whose value is not a number; the message
+        names the option and the item.
+    """
+    if text is None:
+        return None
+    values: dict[str, float] = {}
+    for item in (part.strip() for part in text.split(",")):
+        if not item:
+            continue
+        if "=" not in item:
+            raise ConfigError(f"{option} item {item!r} must look like NAME=VALUE (e.g. b2=1.5)")
+        name, value = (part.strip() for part in item.split("=", 1))
+        if not name:
+            raise ConfigError(f"{option} item {item!r} has no name; it must look like "
+                              "NAME=VALUE (e.g. b2=1.5)")
+        try:
+            values[name] = float(value)
+        except ValueError:
+            raise ConfigError(f"{option} {name}: {value!r} is not a number") from None
+    return values
 
 
 def parse_range(text: str, name: str = "range", *, single: bool = True
