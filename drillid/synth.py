@@ -64,6 +64,7 @@ import pandas as pd
 
 from drillid import __version__
 from drillid.data.columns import COLUMNS
+from drillid.data.preprocess import moving_average, smoothing_window
 from drillid.errors import ConfigError
 from drillid.model.effects import Effect, get_effect
 from drillid.model.gaussian import GaussianProcess, realization_seed
@@ -238,23 +239,6 @@ def oscillating_top_speed(time: np.ndarray, omega: float, rng: np.random.Generat
     period = float(oscillation["oscillation_period_s"])
     phase = rng.uniform(0.0, 2.0 * np.pi)
     return omega * (1.0 + amplitude * np.sin(2.0 * np.pi * time / period + phase))
-
-
-def moving_average(values: np.ndarray, window: int) -> np.ndarray:
-    """Centred moving average over ``window`` (odd) samples, shrinking at the ends."""
-    if window <= 1:
-        return values.copy()
-    return (
-        pd.Series(values).rolling(window, center=True, min_periods=1).mean().to_numpy()
-    )
-
-
-def smoothing_window(smoothing_s: float, sample_rate_hz: float) -> int:
-    """Number of samples of the moving average: ``round(smoothing_s * rate)`` made odd."""
-    window = int(round(smoothing_s * sample_rate_hz))
-    if window <= 1:
-        return 1
-    return window if window % 2 == 1 else window + 1
 
 
 # ---------------------------------------------------------------------------------- checks

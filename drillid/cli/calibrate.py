@@ -14,6 +14,7 @@ from drillid.cli.common import (
     lab_data_option,
     out_file_option,
     page_default,
+    parse_assignments,
     record_options,
     report_option,
     reports_errors,
@@ -27,20 +28,17 @@ from drillid.serialize import write_text_atomic
 
 def _parse_fixed(text: str | None) -> dict[str, float] | None:
     """``--fix 'b1=938,beta2=10.6'`` -> {"b1": 938.0, "beta2": 10.6}; None when not given."""
+    return parse_assignments(text, "--fix")
+
+
+def _parse_free(text: str | None) -> tuple[str, ...] | None:
+    """``--free 'b2,b3,b5,zeta1'`` -> the names; None when not given."""
     if text is None:
         return None
-    fixed: dict[str, float] = {}
-    for item in (part.strip() for part in text.split(",")):
-        if not item:
-            continue
-        if "=" not in item:
-            raise ConfigError(f"--fix item {item!r} must look like NAME=VALUE (e.g. b1=938)")
-        name, value = (part.strip() for part in item.split("=", 1))
-        try:
-            fixed[name] = float(value)
-        except ValueError:
-            raise ConfigError(f"--fix {name}: {value!r} is not a number") from None
-    return fixed
+    names = tuple(name.strip() for name in text.split(",") if name.strip())
+    if not names:
+        raise ConfigError("--free is empty: name the parameters to fit, e.g. b2,b3,b5,zeta1")
+    return names
 
 
 def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
@@ -60,7 +58,39 @@ def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
 
 
 @click.command()
-@click.argument("data", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("data", type=click.Path(dir_okay=False, path_type=Path), required=False)
+@click.option("--level", type=click.Choice(["law", "cycles"]), default="law", show_default=True,
+              help="'law': the law against the measured torque on slip samples. 'cycles': "
+                   "then the chosen parameters (--free) so that the string simulated at the "
+                   "record's top speed reproduces its stick-slip cycles (period, stick, slip, "
+                   "gamma, torques), jointly with the slip samples' torque curve; needs "
+                   "--string.")
+@click.option("--targets", "targets_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None,
+              help="Cycle statistics TOML (values, uncertainties, sources) to fit instead of "
+                   "the record's cycles, or without a record, e.g. "
+                   "calibration/paper_field_cycles.toml (--level cycles).")
+@click.option("--free", "free_text", default=None,
+              help="Parameters the cycle level fits, e.g. 'b2,b3,b5,zeta1' (zetaN: damping "
+                   "ratio of mode N); default b2,b3,b5.")
+@click.option("--start", "start_path", type=click.Path(dir_okay=False, path_type=Path),
+              default=None,
+              help="Parameter file the cycle level starts from without a record (default: "
+                   "the paper's printed values).")
+@click.option("--omega", type=float, default=None,
+              help="Top speed [rad/s] of a record without a top_speed_rad_s column "
+                   "(--level cycles).")
+@click.option("--record-smoothing", "record_smoothing", type=click.FloatRange(min=0.0),
+              default=0.0, show_default=True,
+              help="Moving-average window [s] the record's sensor applied (see its data card); "
+                   "the simulated cycles get the same before they are compared (--level "
+                   "cycles).")
+@click.option("--cycle-starts", "cycle_starts", type=click.IntRange(min=1), default=6,
+              show_default=True, help="Starts of the cycle level (the given values and others "
+                                      "within a factor of 3).")
+@click.option("--duration", type=click.FloatRange(min=50.0), default=400.0, show_default=True,
+              help="Simulated seconds per evaluation of the cycle level (the first 150 s are "
+                   "the start-up transient).")
 @record_options(columns_help="Column mapping, e.g. "
                 "'time=T,bit_speed=W:rpm,torque_on_bit=TOB:N m'.",
                 window_help="Time window START:STOP [s] to calibrate on.")
@@ -87,20 +117,39 @@ def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
 @report_option("Folder for figures and the summary table.")
 @json_option()
 @reports_errors
-def calibrate(data: Path, columns: str | None, law_name: str, effects: str,
+def calibrate(data: Path | None, level: str, targets_path: Path | None, free_text: str | None,
+              start_path: Path | None, omega: float | None, record_smoothing: float,
+              cycle_starts: int, duration: float,
+              columns: str | None, law_name: str, effects: str,
               effect_files: tuple[Path, ...], string_path: Path | None,
               window: tuple[float, float] | None, resample_hz: float | None,
               lowpass_hz: float | None, target: str, uncertainty: str, fix: str | None,
               starts: int, min_cycles: int, out: Path, report_dir: Path | None,
               json_path: Path | None, smoothing: str | float | None = "auto") -> None:
-    """Calibrate the bit-rock law (and the PSD of eta) on the measurement file DATA."""
+    """Calibrate the bit-rock law (and the PSD of eta) on the measurement file DATA.
+
+    With --level cycles, also fit the string's stick-slip cycles (of DATA, or of published
+    statistics given by --targets, with or without DATA).
+    """
     effect_names = tuple(e.strip() for e in effects.split(",") if e.strip())
-    result = calibrate_file(
-        data, columns=columns, law=law_name, effects=effect_names, effect_files=effect_files,
-        string=string_path, window=window, resample_hz=resample_hz, lowpass_hz=lowpass_hz,
+    law_options = dict(
+        columns=columns, law=law_name, effects=effect_names, effect_files=effect_files,
+        window=window, resample_hz=resample_hz, lowpass_hz=lowpass_hz,
         target=target, uncertainty=uncertainty, fixed=_parse_fixed(fix), starts=starts,
         min_cycles=min_cycles, smoothing=smoothing,
     )
+    if level == "cycles":
+        _calibrate_cycles(data, targets_path, free_text, start_path, omega, record_smoothing,
+                          cycle_starts, duration, string_path, out, json_path, law_options)
+        return
+    for option, value in (("--targets", targets_path), ("--free", free_text),
+                          ("--start", start_path), ("--omega", omega)):
+        if value is not None:
+            raise ConfigError(f"{option} belongs to the cycle level: add --level cycles")
+    if data is None:
+        raise ConfigError("missing DATA: name the measurement file to calibrate on (or use "
+                          "--level cycles --targets FILE.toml for published cycle statistics)")
+    result = calibrate_file(data, string=string_path, **law_options)
     result["parameters"].write(out)
     if json_path is not None:
         write_json(json_path, json_summary(result))
@@ -112,6 +161,39 @@ def calibrate(data: Path, columns: str | None, law_name: str, effects: str,
         click.echo(f"warning: {warning}")
     if result["psd_error"]:
         click.echo(f"PSD fit skipped: {result['psd_error']}")
+
+
+def _calibrate_cycles(data: Path | None, targets_path: Path | None, free_text: str | None,
+                      start_path: Path | None, omega: float | None, record_smoothing: float,
+                      cycle_starts: int, duration: float, string_path: Path | None, out: Path,
+                      json_path: Path | None,
+                      law_options: dict[str, Any]) -> None:
+    """``--level cycles``: the cycle-level fit, its table, its files."""
+    from drillid.identify.calibration import calibrate_cycles, cycle_table
+
+    if string_path is None:
+        raise ConfigError("--level cycles simulates the string the record was measured on: "
+                          "give its file with --string (e.g. calibration/field_string.toml, "
+                          "the paper's field string)")
+    if data is None:
+        law_level = [name for name, default in (("fixed", None), ("effects", ()))
+                     if law_options[name] not in (default,)]
+        if law_level:
+            raise ConfigError("without DATA there is no law-level fit: leave out --fix and "
+                              "--effects, or give the record")
+    result = calibrate_cycles(
+        data, string=string_path, targets=targets_path, start=start_path,
+        free=_parse_free(free_text), omega=omega, duration=duration, progress=True,
+        record_smoothing_s=record_smoothing, cycle_starts=cycle_starts,
+        **(law_options if data is not None else {}))
+    result["parameters"].write(out)
+    if json_path is not None:
+        write_json(json_path, result["summary"])
+    if result["law_result"] is not None:
+        click.echo(parameter_table(result["law_result"]))
+        click.echo("")
+    click.echo(cycle_table(result))
+    click.echo(f"wrote {out}")
 
 
 @click.command("calibrate-lab-report")

@@ -19,7 +19,9 @@ The statistics, per complete cycle (slip onset to the next slip onset):
 ``gamma``
     ``(peak speed - lowest speed) / (2 Omega)`` over the cycle (Eq. 16 cycle by cycle).
 ``torque_stick_onset_Nm``
-    Torque on bit at the first stick sample (the torque the string holds the stopped bit with).
+    Torque on bit as the decelerating bit approaches stick: when its speed last passes 1 rad/s
+    (or the stick threshold, if higher) before stick, interpolated (:func:`stick_onset_torque`;
+    at the stick onset itself the torque collapses within a sample or two).
 ``torque_slip_top_Nm``
     Torque on bit at the peak speed of the slip.
 """
@@ -39,7 +41,8 @@ from drillid.data.preprocess import segment_cycles, segment_phases
 from drillid.errors import DataError
 from drillid.serialize import read_toml, write_toml
 
-__all__ = ["CYCLE_STATISTICS", "CycleStatistic", "CycleTargets", "MIN_CYCLES"]
+__all__ = ["CYCLE_STATISTICS", "DEFAULT_THRESHOLD_RAD_S", "MIN_CYCLES", "CycleStatistic",
+           "CycleTargets", "stick_onset_torque", "trace_statistics"]
 
 #: name -> (unit, description) of every cycle statistic.
 CYCLE_STATISTICS: dict[str, tuple[str, str]] = {
@@ -47,11 +50,15 @@ CYCLE_STATISTICS: dict[str, tuple[str, str]] = {
     "stick_s": ("s", "mean stick duration"),
     "slip_s": ("s", "mean slip duration"),
     "gamma": ("-", "severity (peak - lowest speed) / (2 Omega), Eq. 16"),
-    "torque_stick_onset_Nm": ("N m", "torque on bit when the bit stops"),
+    "torque_stick_onset_Nm": ("N m", "torque on bit as the bit approaches stick (1 rad/s)"),
     "torque_slip_top_Nm": ("N m", "torque on bit at the peak speed of a slip"),
 }
 #: Fewest complete cycles a record needs: one cycle has no spread to weight a fit with.
 MIN_CYCLES = 2
+#: Stick threshold of targets that do not state one (published numbers) [rad/s]. A simulated
+#: bit in stick turns at about 1e-4 rad/s and leaves stick at several rad/s per second, so the
+#: durations move by a few milliseconds between 0.05 and 0.3 rad/s.
+DEFAULT_THRESHOLD_RAD_S = 0.1
 
 
 @dataclass(frozen=True)
@@ -89,6 +96,9 @@ class CycleTargets:
         The top speed they were measured at [rad/s].
     source
         Where the whole set comes from (a record's path, a paper's reference).
+    threshold_rad_s
+        Stick threshold the durations were measured with (a record's noise-robust rule), or
+        None (published values: :data:`DEFAULT_THRESHOLD_RAD_S` is used).
     cycles
         Per-cycle table when made from a record (empty otherwise).
     """
@@ -96,6 +106,7 @@ class CycleTargets:
     statistics: dict[str, CycleStatistic]
     omega_rad_s: float
     source: str = ""
+    threshold_rad_s: float | None = None
     cycles: pd.DataFrame = field(default_factory=pd.DataFrame, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -170,7 +181,8 @@ class CycleTargets:
             slip = slice(row.start_index, row.stick_index)
             whole = slice(row.start_index, row.stop_index)
             gammas.append((row.peak_speed_rad_s - float(np.min(speed[whole]))) / (2 * omega))
-            onset.append(float(torque[row.stick_index]))
+            onset.append(stick_onset_torque(time, speed, torque, row.start_index,
+                                            row.stick_index + 1, phases.threshold_rad_s))
             top.append(float(torque[row.start_index + int(np.argmax(speed[slip]))]))
         table["gamma"] = gammas
         table["torque_stick_onset_Nm"] = onset
@@ -181,13 +193,16 @@ class CycleTargets:
         statistics = {}
         for name, column in columns.items():
             values = table[column].to_numpy(dtype=float)
+            values = values[np.isfinite(values)]  # a slip that never reached 1 rad/s
+            if values.size < MIN_CYCLES:
+                continue
             spread = float(np.std(values, ddof=1))
             # Identical cycles (a noiseless periodic simulation) have no spread; one part in
             # 1e6 of the value keeps the weight finite without favouring any statistic.
             spread = max(spread, 1e-6 * max(abs(float(np.mean(values))), 1e-9))
             statistics[name] = CycleStatistic(float(np.mean(values)), spread, len(values),
                                               source or "record")
-        return cls(statistics, omega, source, table)
+        return cls(statistics, omega, source, float(phases.threshold_rad_s), table)
 
     # ------------------------------------------------------------------ TOML
     @classmethod
@@ -202,7 +217,7 @@ class CycleTargets:
             raise DataError(f"{path}: [cycles] needs omega_rad_s, the top speed in rad/s")
         statistics = {}
         for name, entry in table.items():
-            if name in ("omega_rad_s", "source"):
+            if name in ("omega_rad_s", "source", "stick_threshold_rad_s"):
                 continue
             if not isinstance(entry, Mapping):
                 raise DataError(f"{path}: [cycles.{name}] must be a table with value and "
@@ -219,10 +234,25 @@ class CycleTargets:
         omega = table["omega_rad_s"]
         if isinstance(omega, bool) or not isinstance(omega, int | float):
             raise DataError(f"{path}: omega_rad_s = {omega!r} is not a number of rad/s")
-        return cls(statistics, float(omega), str(table.get("source", path)))
+        threshold = table.get("stick_threshold_rad_s")
+        if threshold is not None and (isinstance(threshold, bool)
+                                      or not isinstance(threshold, int | float)
+                                      or not threshold > 0):
+            raise DataError(f"{path}: stick_threshold_rad_s = {threshold!r} must be a positive "
+                            "number of rad/s")
+        return cls(statistics, float(omega), str(table.get("source", path)),
+                   None if threshold is None else float(threshold))
+
+    @property
+    def threshold(self) -> float:
+        """The stick threshold to measure a model's cycles with [rad/s]."""
+        return (self.threshold_rad_s if self.threshold_rad_s is not None
+                else DEFAULT_THRESHOLD_RAD_S)
 
     def to_document(self) -> dict[str, Any]:
         cycles: dict[str, Any] = {"omega_rad_s": self.omega_rad_s, "source": self.source}
+        if self.threshold_rad_s is not None:
+            cycles["stick_threshold_rad_s"] = self.threshold_rad_s
         for name, statistic in self.statistics.items():
             cycles[name] = {"value": statistic.value, "uncertainty": statistic.spread,
                             "count": statistic.count, "source": statistic.source}
@@ -237,3 +267,145 @@ class CycleTargets:
     def weights(self) -> dict[str, float]:
         """One over the squared spread of each statistic: its weight in a least-squares fit."""
         return {name: 1.0 / s.spread ** 2 for name, s in self.statistics.items()}
+
+
+#: Bit speed at which the torque "when the bit stops" is read [rad/s] (or the stick threshold
+#: when that is higher): the paper's section 3 quotes the field torque "when the bit speed is
+#: close to 1 rad/s". At the stick onset itself the torque falls by thousands of N m within
+#: 0.1 s (the law lets go and the string unloads), so its value there depends on the sampling
+#: and the smoothing; at 1 rad/s the law still sets it.
+STICK_APPROACH_RAD_S = 1.0
+
+
+def stick_onset_torque(time: np.ndarray, speed: np.ndarray, torque: np.ndarray,
+                       start: int, stop: int, threshold_rad_s: float) -> float:
+    """Torque when the decelerating bit last passes :data:`STICK_APPROACH_RAD_S` (or the stick
+    threshold, if higher) before stick, linearly interpolated; samples ``start:stop`` are the
+    slip phase. NaN when the slip never reaches that speed."""
+    level = max(STICK_APPROACH_RAD_S, float(threshold_rad_s))
+    magnitude = np.abs(speed[start:stop])
+    down = np.flatnonzero((magnitude[:-1] >= level) & (magnitude[1:] < level))
+    if down.size == 0:
+        return math.nan
+    i = start + int(down[-1])
+    before, after = abs(float(speed[i])), abs(float(speed[i + 1]))
+    fraction = (before - level) / (before - after)
+    return float((1.0 - fraction) * torque[i] + fraction * torque[i + 1])
+
+
+def _crossings(time: np.ndarray, values: np.ndarray, level: float,
+               rising: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Linearly interpolated times where ``values`` crosses ``level`` (up or down), and the
+    index of the sample before each crossing plus the fraction of the interval."""
+    above = values >= level
+    change = (~above[:-1] & above[1:]) if rising else (above[:-1] & ~above[1:])
+    index = np.flatnonzero(change)
+    low, high = values[index], values[index + 1]
+    fraction = (level - low) / (high - low)
+    return time[index] + fraction * (time[index + 1] - time[index]), index + fraction
+
+
+def _at(values: np.ndarray, position: float) -> float:
+    """``values`` linearly interpolated at a fractional sample position."""
+    index = min(int(position), values.size - 2)
+    fraction = position - index
+    return float((1.0 - fraction) * values[index] + fraction * values[index + 1])
+
+
+def _peak(values: np.ndarray, index: int) -> tuple[float, float]:
+    """Value and fractional position of the parabola through a sample maximum and its two
+    neighbours (a sampled maximum moves in jumps of one sample; the parabola's does not)."""
+    if index <= 0 or index >= values.size - 1:
+        return float(values[index]), float(index)
+    left, centre, right = values[index - 1], values[index], values[index + 1]
+    curvature = left - 2.0 * centre + right
+    if curvature >= 0.0:
+        return float(centre), float(index)
+    offset = 0.5 * (left - right) / curvature
+    return float(centre - 0.25 * (left - right) * offset), index + offset
+
+
+def trace_statistics(
+    time: np.ndarray,
+    speed: np.ndarray,
+    torque: np.ndarray,
+    omega_rad_s: float,
+    threshold_rad_s: float,
+) -> dict[str, float]:
+    """Cycle statistics (:data:`CYCLE_STATISTICS`) of a noiseless trace, e.g. a simulation.
+
+    The statistics mean the same as :meth:`CycleTargets.from_record`'s, but every time is a
+    linearly interpolated threshold crossing and every peak a parabola's vertex, so that they
+    move continuously with the model's parameters: a fit that differences them needs that
+    (sample-index durations of a periodic simulation move in jumps of one output interval).
+
+    A cycle runs from a slip onset (``|speed|`` rising through the threshold) to the next.
+    Without stick (the bit never drops below the threshold) a cycle runs from one speed
+    maximum to the next, ``stick_s`` is 0 and ``torque_stick_onset_Nm`` is the torque at the
+    lowest speed: the limits the stick-slip values approach as the stick shrinks to nothing,
+    so the statistics stay continuous where the regime changes.
+
+    Parameters
+    ----------
+    time, speed, torque
+        Samples of a steady-state window [s, rad/s, N m].
+    omega_rad_s
+        Top speed (for gamma).
+    threshold_rad_s
+        Stick threshold (the record's, for a model compared with a record).
+
+    Returns
+    -------
+    dict
+        Name -> mean over the complete cycles, plus ``n_cycles``; every statistic is NaN when
+        the trace holds no complete cycle (a steady rotation).
+    """
+    time = np.asarray(time, dtype=float)
+    speed = np.asarray(speed, dtype=float)
+    torque = np.asarray(torque, dtype=float)
+    magnitude = np.abs(speed)
+    nan = dict.fromkeys(CYCLE_STATISTICS, math.nan) | {"n_cycles": 0.0}
+    if time.size < 3:
+        return nan
+    slip_times, slip_positions = _crossings(time, magnitude, threshold_rad_s, rising=True)
+    stick_times, stick_positions = _crossings(time, magnitude, threshold_rad_s, rising=False)
+    rows: list[dict[str, float]] = []
+    if slip_times.size >= 2 and stick_times.size:
+        for k in range(slip_times.size - 1):
+            start, stop = slip_times[k], slip_times[k + 1]
+            inside = np.flatnonzero((stick_times > start) & (stick_times < stop))
+            if inside.size == 0:
+                continue
+            stick_at = stick_times[inside[0]]
+            first = int(math.ceil(slip_positions[k]))
+            last = int(math.floor(slip_positions[k + 1])) + 1
+            peak_index = first + int(np.argmax(speed[first:last]))
+            peak, peak_position = _peak(speed, peak_index)
+            rows.append({
+                "period_s": stop - start, "slip_s": stick_at - start, "stick_s": stop - stick_at,
+                "gamma": (peak - float(np.min(speed[first:last]))) / (2.0 * omega_rad_s),
+                "torque_stick_onset_Nm": stick_onset_torque(
+                    time, speed, torque, first, int(stick_positions[inside[0]]) + 2,
+                    threshold_rad_s),
+                "torque_slip_top_Nm": _at(torque, peak_position),
+            })
+    elif stick_times.size == 0 and slip_times.size == 0:
+        interior = (speed[1:-1] > speed[:-2]) & (speed[1:-1] >= speed[2:])
+        maxima = np.flatnonzero(interior & (speed[1:-1] > omega_rad_s)) + 1
+        if maxima.size >= 2 and float(np.ptp(speed)) > 1e-3 * omega_rad_s:
+            peaks = [_peak(speed, int(i)) for i in maxima]
+            for (peak, position), (_, next_position) in zip(peaks[:-1], peaks[1:], strict=True):
+                first, last = int(position), int(next_position) + 1
+                low_index = first + int(np.argmin(speed[first:last]))
+                period = _at(time, next_position) - _at(time, position)
+                rows.append({
+                    "period_s": period, "slip_s": period, "stick_s": 0.0,
+                    "gamma": (peak - float(speed[low_index])) / (2.0 * omega_rad_s),
+                    "torque_stick_onset_Nm": float(torque[low_index]),
+                    "torque_slip_top_Nm": _at(torque, position),
+                })
+    if not rows:
+        return nan
+    table = pd.DataFrame(rows)
+    return {name: float(table[name].mean()) for name in CYCLE_STATISTICS} | {
+        "n_cycles": float(len(rows))}

@@ -517,3 +517,20 @@ def white_noise_std(signal: np.ndarray, groups: np.ndarray | None = None) -> flo
         return math.nan
     mad = float(np.median(np.abs(second - np.median(second))))
     return 1.4826 * mad / math.sqrt(6.0)
+
+
+def moving_average(values: np.ndarray, window: int) -> np.ndarray:
+    """Centred moving average over ``window`` (odd) samples, shrinking at the ends."""
+    if window <= 1:
+        return values.copy()
+    return (
+        pd.Series(values).rolling(window, center=True, min_periods=1).mean().to_numpy()
+    )
+
+
+def smoothing_window(smoothing_s: float, sample_rate_hz: float) -> int:
+    """Number of samples of the moving average: ``round(smoothing_s * rate)`` made odd."""
+    window = int(round(smoothing_s * sample_rate_hz))
+    if window <= 1:
+        return 1
+    return window if window % 2 == 1 else window + 1

@@ -20,7 +20,8 @@ from drillid.errors import ConfigError, DataError, FitError
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["calibrate_file", "count_cycles", "cycle_statistics", "json_summary",
+__all__ = ["calibrate_cycles", "calibrate_file", "count_cycles", "cycle_statistics", "cycle_table",
+           "json_summary",
            "parameter_table", "psd_band_limit", "psd_metadata"]
 
 
@@ -316,4 +317,205 @@ def parameter_table(result: dict[str, Any]) -> str:
         lines.append(f"| PSD band [Hz] | {psd_fit.band_[0]:.3g}-{psd_fit.band_[1]:.3g} |")
     for warning in [*result.get("warnings", []), *fit.warnings_]:
         lines.append(f"| warning | {warning} |")
+    return "\n".join(lines)
+
+
+def calibrate_cycles(
+    data: Path | None,
+    *,
+    string: Path,
+    targets: Path | None = None,
+    start: Path | None = None,
+    free: tuple[str, ...] | None = None,
+    omega: float | None = None,
+    cycle_starts: int = 6,
+    duration: float = 400.0,
+    steady_from: float = 150.0,
+    progress: bool = False,
+    record_smoothing_s: float = 0.0,
+    **law_options: Any,
+) -> dict[str, Any]:
+    """Cycle-level calibration (:class:`~drillid.identify.cyclefit.CycleFit`) of a record, of
+    published cycle statistics, or of both.
+
+    With a record (``data``): the law-level fit of :func:`calibrate_file` first (``law_options``
+    go to it), then the cycle fit from its values, jointly with the slip samples' torque curve
+    (:class:`~drillid.identify.cyclefit.TorqueCurve`); the targets are the record's complete
+    cycles unless ``targets`` names a TOML file of statistics. Without a record: the statistics
+    of ``targets`` alone, from the values of ``start`` (default the paper's printed set).
+
+    Parameters
+    ----------
+    data
+        Measurement file, or None with ``targets``.
+    string
+        The string file the record was measured on (the model simulated).
+    targets
+        Cycle targets TOML (:meth:`drillid.data.cycles.CycleTargets.from_toml`).
+    start
+        Parameter file to start from without a record (its PSD is carried over).
+    free
+        Names fitted (default :data:`~drillid.identify.cyclefit.DEFAULT_FREE`).
+    omega
+        Top speed [rad/s] of a record without a ``top_speed_rad_s`` column.
+    cycle_starts, duration, steady_from, progress
+        Passed to :class:`~drillid.identify.cyclefit.CycleFit` (``starts`` is the cycle fit's
+        ``cycle_starts``; a ``starts`` among ``law_options`` is the law-level fit's).
+    record_smoothing_s
+        The moving average the record's sensor applied [s] (``smoothing_s`` of CycleFit).
+
+    Returns
+    -------
+    dict
+        ``cycle_fit`` (the fitted CycleFit), ``parameters`` (ModelParameters to write),
+        ``law_result`` (the :func:`calibrate_file` result, or None), ``targets``.
+
+    Raises
+    ------
+    ConfigError
+        Without a record and without targets, or for an unknown parameter in ``free``.
+    DataError
+        When the record has too few complete cycles (the message says what to do).
+    """
+    from drillid import __version__
+    from drillid.data.cycles import CycleTargets
+    from drillid.data.preprocess import segment_cycles, segment_phases
+    from drillid.identify.cyclefit import DEFAULT_FREE, CycleFit, TorqueCurve
+    from drillid.model.params_io import ModelParameters
+    from drillid.model.string import StringDescription
+
+    if data is None and targets is None:
+        raise ConfigError("a cycle-level calibration needs a record (DATA) or --targets "
+                          "FILE.toml (published cycle statistics, e.g. "
+                          "calibration/paper_field_cycles.toml)")
+    string_description = StringDescription.from_toml(string)
+    law_result = None
+    curve = None
+    if data is not None:
+        if targets is None:
+            _require_cycles(data, law_options)
+        law_result = calibrate_file(data, string=string, **law_options)
+        fit = law_result["fit"]
+        prepared = fit.data_
+        frame = law_result["measurements"].frame
+        if omega is None:
+            if "top_speed_rad_s" not in frame.columns:
+                raise DataError(
+                    f"{Path(data).name} has no top_speed_rad_s column: give the top speed the "
+                    "record was drilled at with --omega (rad/s)"
+                )
+            omega = float(np.nanmean(frame["top_speed_rad_s"].to_numpy(dtype=float)))
+        # The cycles and the torque curve of the record as the law fit prepared it (its
+        # smoothed speed and its stick threshold), so both terms see the same samples.
+        import pandas as pd
+
+        prepared_frame = pd.DataFrame({"time_s": prepared.time,
+                                       "bit_speed_rad_s": prepared.speed,
+                                       "torque_on_bit_Nm": prepared.torque})
+        phases = segment_phases(prepared.speed, prepared.threshold_rad_s, time=prepared.time)
+        cycles = segment_cycles(prepared.time, prepared.speed, phases)
+        if targets is None:
+            cycle_targets = CycleTargets.from_record(
+                prepared_frame, omega, threshold_rad_s=prepared.threshold_rad_s,
+                source=str(Path(data)))
+        curve = TorqueCurve.from_law_fit(fit, cycles)
+        law, values = fit.law_, dict(fit.params_)
+        psd = law_result["parameters"].psd
+        base_metadata = dict(law_result["parameters"].metadata)
+        std_errors = dict(law_result["parameters"].std_errors)
+        string_description = law_result["parameters"].apply_to_string(string_description)
+    else:
+        start_parameters = (ModelParameters.read(start) if start is not None
+                            else ModelParameters.paper())
+        law, values, psd = start_parameters.law, dict(start_parameters.values), start_parameters.psd
+        base_metadata, std_errors = {}, {}
+        string_description = start_parameters.apply_to_string(string_description)
+    if targets is not None:
+        cycle_targets = CycleTargets.from_toml(targets)
+        if omega is not None and abs(omega - cycle_targets.omega_rad_s) > 1e-9:
+            raise ConfigError(f"--omega {omega} contradicts the targets' omega_rad_s "
+                              f"{cycle_targets.omega_rad_s}; leave --omega out")
+    cycle_fit = CycleFit(string_description, law, values, free=free or DEFAULT_FREE,
+                         duration=duration, steady_from=steady_from, starts=cycle_starts,
+                         progress=progress, smoothing_s=record_smoothing_s,
+                         ).fit(cycle_targets, curve)
+    summary = cycle_fit.summary()
+    source_name = Path(data).name if data is not None else Path(targets).name
+    metadata = {
+        **base_metadata,
+        "description": (f"drillid calibrate --level cycles on {source_name} ({law.label}; "
+                        f"fitted {', '.join(cycle_fit.free_)} to the cycle statistics"
+                        + (" and the slip samples' torque curve" if curve is not None else "")
+                        + ")"),
+        "drillid_version": __version__,
+        "level": "cycles",
+        "cycle_targets": cycle_targets.source,
+        "cycle_free": list(cycle_fit.free_),
+        "cycle_objective": cycle_fit.objective_,
+        "cycle_start_objective": cycle_fit.start_objective_,
+        "cycle_simulations": cycle_fit.n_simulations_,
+        "cycle_ipopt_status": cycle_fit.ipopt_status_,
+        "cycle_measured": dict(cycle_fit.cycles_measured_),
+        "cycle_model": dict(cycle_fit.cycles_model_),
+        "cycle_determined": dict(cycle_fit.determined_),
+        "cycle_warnings": list(cycle_fit.warnings_),
+    }
+    sources = {name: (f"drillid calibrate --level cycles on {source_name}"
+                      if name in cycle_fit.values_ else
+                      (law_result["parameters"].sources.get(name, "") if law_result else
+                       f"start value ({'the paper' if start is None else Path(start).name})"))
+               for name in law.parameters.names}
+    for name in cycle_fit.values_:
+        if name in std_errors:
+            std_errors[name] = cycle_fit.std_errors_[name]
+    string_table: dict[str, Any] = {"file": str(string)}
+    if any(name.startswith("zeta") for name in cycle_fit.free_):
+        string_table["damping_ratios"] = list(cycle_fit.string_.damping_ratios)
+        string_table["damping_ratio_rest"] = cycle_fit.string_.damping_ratio_rest
+    parameters = ModelParameters(law=law, values=cycle_fit.params_, std_errors=std_errors,
+                                 psd=psd, sources=sources, metadata=metadata,
+                                 string=string_table)
+    if law_result is not None:
+        summary["law"] = json_summary(law_result)
+    return {"cycle_fit": cycle_fit, "parameters": parameters, "law_result": law_result,
+            "targets": cycle_targets, "summary": summary}
+
+
+def _require_cycles(data: Path, law_options: dict[str, Any]) -> None:
+    """Fail before the law-level fit (tens of seconds) when the record has no cycles to fit."""
+    from drillid.data import load_measurements
+    from drillid.data.cycles import MIN_CYCLES
+
+    measurements = load_measurements(
+        data, law_options.get("columns"), time_window=law_options.get("window"),
+        resample_hz=law_options.get("resample_hz"), nan_policy="mask", min_cycles=0)
+    cycles, threshold = count_cycles(measurements)
+    if len(cycles) < MIN_CYCLES:
+        raise DataError(
+            f"{Path(data).name} has {len(cycles)} complete stick-slip cycle(s) (stick threshold "
+            f"{threshold:.3g} rad/s); --level cycles fits the cycles, so it needs at least "
+            f"{MIN_CYCLES}: use a longer record or window, --level law (the slip samples "
+            "alone), or --targets FILE.toml with cycle statistics measured elsewhere"
+        )
+
+
+def cycle_table(result: dict[str, Any]) -> str:
+    """Markdown tables of a :func:`calibrate_cycles` result: the cycles measured against the
+    model, then the fitted parameters with what determines them."""
+    fit = result["cycle_fit"]
+    lines = ["| statistic | measured | model | error |", "| --- | --- | --- | --- |"]
+    for name, value in fit.cycles_measured_.items():
+        model = fit.cycles_model_[name]
+        error = (model - value) / abs(value) if value else math.nan
+        lines.append(f"| {name} | {value:.4g} | {model:.4g} | {100 * error:+.2f} % |")
+    lines += ["", "| parameter | start | fitted | std. error | determined by |",
+              "| --- | --- | --- | --- | --- |"]
+    for name, value in fit.values_.items():
+        carried = ", ".join(f"{k} {100 * v:.0f} %" for k, v in fit.determined_by_[name].items())
+        note = "" if fit.determined_[name] else " (not separately determined)"
+        lines.append(f"| {name} | {fit.start_[name]:.4g} | {value:.4g} | "
+                     f"{fit.std_errors_[name]:.2g} | {carried}{note} |")
+    lines += ["", f"objective {fit.objective_:.4g} (start {fit.start_objective_:.4g}), "
+              f"{fit.n_simulations_} simulations, Ipopt: {fit.ipopt_status_}"]
+    lines += [f"warning: {w}" for w in fit.warnings_]
     return "\n".join(lines)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from drillid.bench.reference import paper_torque
-from drillid.data.cycles import CYCLE_STATISTICS, CycleTargets
+from drillid.data.cycles import CYCLE_STATISTICS, CycleTargets, trace_statistics
+from drillid.data.preprocess import moving_average
 from drillid.errors import DataError
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
@@ -50,9 +51,33 @@ def test_record_statistics_agree_with_the_simulation_metrics(sticking_run):
     expected = paper_torque(frame["bit_speed_rad_s"].to_numpy()[peaks],
                              frame["bit_acceleration_rad_s2"].to_numpy()[peaks], values)
     assert stats["torque_slip_top_Nm"].value == pytest.approx(np.mean(expected), rel=1e-9)
-    # The torque when the bit stops is the first stick sample's.
-    onset = frame["torque_on_bit_Nm"].to_numpy()[targets.cycles["stick_index"].to_numpy()]
-    assert stats["torque_stick_onset_Nm"].value == pytest.approx(np.mean(onset), rel=1e-12)
+    # The torque as the bit approaches stick: the law (numpy, above) where the decelerating
+    # bit passes 1 rad/s, speed and acceleration interpolated there.
+    speed = frame["bit_speed_rad_s"].to_numpy()
+    acceleration = frame["bit_acceleration_rad_s2"].to_numpy()
+    expected_onset = []
+    for row in targets.cycles.itertuples():
+        slip = np.arange(row.start_index, row.stick_index + 1)
+        i = slip[np.flatnonzero((speed[slip][:-1] >= 1.0) & (speed[slip][1:] < 1.0))[-1]]
+        fraction = (speed[i] - 1.0) / (speed[i] - speed[i + 1])
+        a = (1 - fraction) * acceleration[i] + fraction * acceleration[i + 1]
+        expected_onset.append(paper_torque(np.array([1.0]), np.array([a]), values)[0])
+    assert stats["torque_stick_onset_Nm"].value == pytest.approx(np.mean(expected_onset),
+                                                                 rel=0.005)
+    # A downhole sub's smoothing moves it (the torque falls steeply near stick): a 0.1 s
+    # centred moving average by more than 3 %. The same smoothing applied to the noiseless
+    # trace before trace_statistics (what a cycle fit does to its model, CycleFit's
+    # smoothing_s) gives the smoothed record's value back within 0.5 %.
+    smoothed = frame.copy()
+    for column in ("bit_speed_rad_s", "torque_on_bit_Nm"):
+        smoothed[column] = moving_average(frame[column].to_numpy(), 5)
+    blurred = CycleTargets.from_record(smoothed, OMEGA, threshold_rad_s=0.05)
+    moved = blurred.statistics["torque_stick_onset_Nm"].value
+    assert abs(moved / stats["torque_stick_onset_Nm"].value - 1) > 0.03
+    traced = trace_statistics(smoothed["time_s"].to_numpy(),
+                              smoothed["bit_speed_rad_s"].to_numpy(),
+                              smoothed["torque_on_bit_Nm"].to_numpy(), OMEGA, 0.05)
+    assert traced["torque_stick_onset_Nm"] == pytest.approx(moved, rel=0.005)
     assert frame["bit_speed_rad_s"].to_numpy()[targets.cycles["stick_index"]].max() < 0.05
 
 
@@ -104,3 +129,28 @@ def test_bad_targets_files_name_the_problem(tmp_path, body, message):
     path.write_text(body)
     with pytest.raises(DataError, match=message):
         CycleTargets.from_toml(path)
+
+
+def test_trace_statistics_agree_with_the_record_statistics_and_move_continuously(sticking_run):
+    """The interpolated statistics a cycle fit differences mean what the record's mean: within
+    a 20 ms sample on the same trace. And they move continuously: shifting the trace by a
+    quarter sample moves no duration by more than that quarter (the record's sample-index
+    durations jump by whole samples)."""
+    frame, _ = sticking_run
+    time = frame["time_s"].to_numpy()
+    speed = frame["bit_speed_rad_s"].to_numpy()
+    torque = frame["torque_on_bit_Nm"].to_numpy()
+    record = CycleTargets.from_record(frame, OMEGA, threshold_rad_s=0.05).statistics
+    traced = trace_statistics(time, speed, torque, OMEGA, 0.05)
+    assert traced["n_cycles"] >= 2
+    for name in ("period_s", "stick_s", "slip_s"):
+        assert traced[name] == pytest.approx(record[name].value, abs=0.021), name
+    assert traced["gamma"] == pytest.approx(record["gamma"].value, rel=0.005)
+    for name in ("torque_stick_onset_Nm", "torque_slip_top_Nm"):
+        assert traced[name] == pytest.approx(record[name].value, rel=0.01), name
+    # Resample a quarter sample later (linear interpolation of the 5-ms-step trace).
+    later = time[:-1] + 0.25 * (time[1] - time[0])
+    shifted = trace_statistics(later, np.interp(later, time, speed),
+                               np.interp(later, time, torque), OMEGA, 0.05)
+    for name in ("period_s", "stick_s", "slip_s"):
+        assert abs(shifted[name] - traced[name]) < 0.25 * (time[1] - time[0]), name

@@ -1,0 +1,165 @@
+"""Cycle-level calibration (drillid.identify.cyclefit, drillid.identify.calibration).
+
+Twin experiments: the truth is a velocity-weakening change of the paper's law whose bit fully
+sticks at 12.6 rad/s (b2 = b3 = 2, b4 = 0.3, b5 = 1.1). The fit starts elsewhere; the tests
+check that the start was not already the answer, then that the answer reproduces the truth's
+cycle statistics and torque curve.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from drillid.data.cycles import CycleTargets
+from drillid.errors import ConfigError, DataError
+from drillid.identify.calibration import calibrate_cycles
+from drillid.identify.cyclefit import CycleFit, TorqueCurve, damping_mode
+from drillid.model.law import BitRockLaw
+from drillid.model.string import StringDescription
+from drillid.resources import FIELD_STRING, resource_path
+from drillid.simulate.runner import Simulator
+
+OMEGA = 12.6
+TRUTH = {"b2": 2.0, "b3": 2.0, "b4": 0.3, "b5": 1.1}
+START = {"b2": 1.4, "b3": 2.6, "b4": 0.3, "b5": 1.3}
+#: Speeds the torque curve is compared over (the issue's 1.5-25 rad/s).
+CURVE_SPEEDS = np.linspace(1.5, 25.0, 200)
+
+
+@pytest.fixture(scope="module")
+def string() -> StringDescription:
+    return StringDescription.from_toml(resource_path(FIELD_STRING))
+
+
+@pytest.fixture(scope="module")
+def truth_targets(string) -> CycleTargets:
+    """The truth's cycles from a noiseless simulation at the default scheme's own step."""
+    result = Simulator(string, BitRockLaw.named("paper")).run(OMEGA, 600.0, TRUTH)
+    keep = result.time >= 100.0
+    frame = pd.DataFrame({"time_s": result.time[keep], "bit_speed_rad_s": result.bit_speed[keep],
+                          "torque_on_bit_Nm": result.torque_on_bit[keep]})
+    return CycleTargets.from_record(frame, OMEGA, source="noiseless twin")
+
+
+@pytest.fixture(scope="module")
+def twin_fit(string, truth_targets) -> CycleFit:
+    return CycleFit(string, params=START, free=("b2", "b3", "b5"), starts=1).fit(truth_targets)
+
+
+def _relative_errors(model: dict[str, float], measured: dict[str, float]) -> dict[str, float]:
+    return {name: abs(model[name] / measured[name] - 1) for name in measured}
+
+
+def _curve_error(values: dict[str, float]) -> float:
+    law = BitRockLaw.named("paper")
+    truth = law.evaluate(CURVE_SPEEDS, 0.0, TRUTH)
+    return float(np.max(np.abs(law.evaluate(CURVE_SPEEDS, 0.0, values) / truth - 1)))
+
+
+def test_cycle_fit_recovers_the_cycles_of_a_twin_from_a_wrong_start(twin_fit, truth_targets):
+    fit = twin_fit
+    measured = {n: s.value for n, s in truth_targets.statistics.items()}
+    # The start is not the answer: a thousand times the final misfit, its curve 10 % off.
+    assert fit.start_objective_ > 1e3 * fit.objective_
+    assert max(_relative_errors(fit.cycles_model_, measured).values()) < 0.01
+    # Cycle statistics alone recover the law's curve too (the twin has no other law).
+    assert _curve_error(fit.params_) < 0.01
+    assert _curve_error(START) > 0.1
+    assert set(fit.determined_by_) == {"b2", "b3", "b5"}
+    assert fit.n_simulations_ > 0 and fit.ipopt_status_.startswith(
+        ("converged", "Solve_Succeeded", "Solved_To_Acceptable_Level"))
+
+
+def test_cycle_statistics_alone_leave_b2_and_b3_tied_and_say_so(twin_fit):
+    """Six statistics of one top speed move b2 and b3 along one valley (both scale the
+    speed-weakening part): the fit must report the pair as one combination, not two values."""
+    fit = twin_fit
+    correlation = fit.correlation_.loc["b2", "b3"]
+    assert abs(correlation) > 0.9
+    if abs(correlation) > 0.95:
+        assert not fit.determined_["b2"] and not fit.determined_["b3"]
+        assert any("b2" in w and "not separately determined" in w for w in fit.warnings_)
+
+
+def test_targets_from_a_toml_give_the_answer_of_the_record_they_summarise(string,
+                                                                           truth_targets,
+                                                                           tmp_path):
+    path = truth_targets.to_toml(tmp_path / "cycles.toml")
+    read = CycleTargets.from_toml(path)
+    assert read.threshold == truth_targets.threshold
+    options = {"params": START, "free": ("b2", "b5"), "starts": 1, "duration": 300.0}
+    from_record = CycleFit(string, **options).fit(truth_targets)
+    from_file = CycleFit(string, **options).fit(read)
+    for name in ("b2", "b5"):
+        assert from_file.values_[name] == pytest.approx(from_record.values_[name], rel=1e-9)
+
+
+def test_torque_curve_bins_weight_by_the_spread_over_cycles():
+    """Two cycles whose torque differs by 100 N m in every bin: spread 70.7 N m (std, ddof 1),
+    measured value the mean; a law evaluated at the same samples is compared bin by bin."""
+    time = np.arange(0.0, 20.0, 0.02)
+    speed = 2.0 + 20.0 * (time % 10.0) / 10.0
+    torque = 5000.0 + np.where(time < 10.0, 0.0, 100.0)
+    cycles = pd.DataFrame({"start_s": [0.0, 10.0], "end_s": [10.0, 20.0]})
+    curve = TorqueCurve.from_samples(time, speed, np.zeros_like(time), torque, cycles, n_bins=4)
+    assert curve.spread == pytest.approx(np.full(4, 100.0 / np.sqrt(2)))
+    assert curve.measured == pytest.approx(np.full(4, 5050.0))
+    law = BitRockLaw.named("paper")
+    values = law.parameters.defaults()
+    expected = [np.mean(law.evaluate(speed[curve.bins == b], 0.0, values)) for b in range(4)]
+    assert curve.model(law, values) == pytest.approx(expected)
+    with pytest.raises(DataError, match="two cycles"):
+        TorqueCurve.from_samples(time[:400], speed[:400], np.zeros(400), torque[:400],
+                                 cycles.iloc[:1])
+
+
+def test_bad_input_is_named(string, truth_targets):
+    with pytest.raises(ConfigError, match="unknown parameter 'b9'"):
+        CycleFit(string, free=("b9",)).fit(truth_targets)
+    with pytest.raises(ConfigError, match="zeta1..zeta10"):
+        CycleFit(string, free=("zeta11",)).fit(truth_targets)
+    with pytest.raises(ConfigError, match="nothing to fit"):
+        CycleFit(string, free=()).fit(truth_targets)
+    with pytest.raises(ConfigError, match="outside its bounds"):
+        CycleFit(string.with_options(damping_ratios=(0.9, 0.03, 0.03)),
+                 free=("zeta1",)).fit(truth_targets)
+    with pytest.raises(ConfigError, match="needs a record"):
+        calibrate_cycles(None, string=resource_path(FIELD_STRING))
+    assert damping_mode("zeta1") == 0 and damping_mode("zeta0") is None
+    assert damping_mode("b2") is None
+
+
+def test_a_record_without_stick_has_no_cycles_to_fit(string):
+    result = Simulator(string, BitRockLaw.named("paper")).run(OMEGA, 300.0)
+    frame = pd.DataFrame({"time_s": result.time, "bit_speed_rad_s": result.bit_speed,
+                          "torque_on_bit_Nm": result.torque_on_bit})
+    with pytest.raises(DataError, match="complete stick-slip cycle"):
+        CycleTargets.from_record(frame, OMEGA)
+
+
+@pytest.mark.slow
+def test_twin_record_cycle_calibration_recovers_cycles_and_torque_curve(tmp_path):
+    """The issue's twin: a record made by drillid synth (50 Hz, sensor noise, eta, 0.1 s
+    smoothing) from the sticking law; `calibrate --level cycles` starts from the law-level fit
+    and must bring the cycle statistics and the torque curve within 3 % of the truth."""
+    from drillid.synth import write_record
+
+    data, _ = write_record(tmp_path / "twin.csv", None, law_values=TRUTH, duration=600.0,
+                           seed=3)
+    result = calibrate_cycles(data, string=resource_path(FIELD_STRING), record_smoothing_s=0.1,
+                              cycle_starts=2)
+    fit = result["cycle_fit"]
+    law_values = result["law_result"]["fit"].params_
+    measured = fit.cycles_measured_
+    errors = _relative_errors(fit.cycles_model_, measured)
+    assert max(errors.values()) < 0.03, errors
+    assert _curve_error(fit.params_) < 0.03
+    # The start (the law-level fit) was not the answer: it reproduces neither.
+    assert fit.start_objective_ > 10 * fit.objective_
+    assert _curve_error(law_values) > 0.03 or fit.start_objective_ > 100
+    summary = result["summary"]
+    assert {"period_s", "stick_s", "slip_s", "gamma"} <= set(summary["cycles"]["measured"])
+    assert set(summary["cycles"]["measured"]) == set(summary["cycles"]["model"]) - {"n_cycles"}
+    assert set(summary["determined_by"]) == set(summary["free"])
