@@ -10,6 +10,7 @@ CASES: dict[str, str] = {
     "B1": "drillid.bench.integrator:run",
     "B2": "drillid.bench.sweep:run",
     "B3": "drillid.bench.realization:run",
+    "CYCLES": "drillid.bench.cycles:run",
     "DEFAULTS": "drillid.bench.defaults:run",
     "DIAGNOSE": "drillid.bench.diagnose:run",
     "LAWFIT": "drillid.bench.lawfit:run",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shlex
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -163,6 +165,16 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
         click.echo(f"PSD fit skipped: {result['psd_error']}")
 
 
+def _command_line() -> str:
+    """``drillid calibrate ...`` as typed; absolute paths by file name only (they name
+    somebody's folders, not how the result was made)."""
+    words = []
+    for word in sys.argv[1:]:
+        path = Path(word)
+        words.append(path.name if path.is_absolute() else word)
+    return "drillid " + " ".join(shlex.quote(word) for word in words)
+
+
 def _calibrate_cycles(data: Path | None, targets_path: Path | None, free_text: str | None,
                       start_path: Path | None, omega: float | None, record_smoothing: float,
                       cycle_starts: int, duration: float, string_path: Path | None, out: Path,
@@ -185,6 +197,7 @@ def _calibrate_cycles(data: Path | None, targets_path: Path | None, free_text: s
         data, string=string_path, targets=targets_path, start=start_path,
         free=_parse_free(free_text), omega=omega, duration=duration, progress=True,
         record_smoothing_s=record_smoothing, cycle_starts=cycle_starts,
+        command=_command_line(),
         **(law_options if data is not None else {}))
     result["parameters"].write(out)
     if json_path is not None:

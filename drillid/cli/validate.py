@@ -39,6 +39,7 @@ def validate(out: Path | None, string_path: Path, params: Path, quick: bool) -> 
 
 def _extra_sections() -> list[Callable]:
     """Sections contributed by other capabilities (the stochastic model and its sweep)."""
+    from drillid.reports.reconstruction_validation import reconstruction_section
     from drillid.reports.stochastic_validation import stochastic_section
 
-    return [stochastic_section]
+    return [stochastic_section, reconstruction_section]

@@ -333,6 +333,8 @@ def calibrate_cycles(
     steady_from: float = 150.0,
     progress: bool = False,
     record_smoothing_s: float = 0.0,
+    start_values: dict[str, float] | None = None,
+    command: str | None = None,
     **law_options: Any,
 ) -> dict[str, Any]:
     """Cycle-level calibration (:class:`~drillid.identify.cyclefit.CycleFit`) of a record, of
@@ -363,6 +365,11 @@ def calibrate_cycles(
         ``cycle_starts``; a ``starts`` among ``law_options`` is the law-level fit's).
     record_smoothing_s
         The moving average the record's sensor applied [s] (``smoothing_s`` of CycleFit).
+    command
+        The command line that ran the calibration (recorded in the parameter file).
+    start_values
+        Law values replacing the start's (the law-level fit's or ``start``'s) before the cycle
+        fit, e.g. to start a twin experiment away from the answer.
 
     Returns
     -------
@@ -435,18 +442,24 @@ def calibrate_cycles(
         if omega is not None and abs(omega - cycle_targets.omega_rad_s) > 1e-9:
             raise ConfigError(f"--omega {omega} contradicts the targets' omega_rad_s "
                               f"{cycle_targets.omega_rad_s}; leave --omega out")
+    values.update(start_values or {})
     cycle_fit = CycleFit(string_description, law, values, free=free or DEFAULT_FREE,
                          duration=duration, steady_from=steady_from, starts=cycle_starts,
                          progress=progress, smoothing_s=record_smoothing_s,
                          ).fit(cycle_targets, curve)
     summary = cycle_fit.summary()
     source_name = Path(data).name if data is not None else Path(targets).name
+    description = (f"drillid calibrate --level cycles on {source_name} ({law.label}; fitted "
+                   f"{', '.join(cycle_fit.free_)} to the cycle statistics"
+                   + (" and the slip samples' torque curve" if curve is not None else "") + ")")
+    if data is None:
+        # Published statistics, no measurement: say so first, where a reader looks.
+        description = ("RECONSTRUCTED from published cycle statistics, not measured and not "
+                       f"the source's printed values; never a default. Targets: "
+                       f"{cycle_targets.source}. " + description)
     metadata = {
         **base_metadata,
-        "description": (f"drillid calibrate --level cycles on {source_name} ({law.label}; "
-                        f"fitted {', '.join(cycle_fit.free_)} to the cycle statistics"
-                        + (" and the slip samples' torque curve" if curve is not None else "")
-                        + ")"),
+        "description": description,
         "drillid_version": __version__,
         "level": "cycles",
         "cycle_targets": cycle_targets.source,
@@ -460,6 +473,8 @@ def calibrate_cycles(
         "cycle_determined": dict(cycle_fit.determined_),
         "cycle_warnings": list(cycle_fit.warnings_),
     }
+    if command is not None:
+        metadata["command"] = command
     sources = {name: (f"drillid calibrate --level cycles on {source_name}"
                       if name in cycle_fit.values_ else
                       (law_result["parameters"].sources.get(name, "") if law_result else

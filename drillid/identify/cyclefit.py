@@ -642,6 +642,11 @@ class CycleFit:
         if not math.isfinite(value) or value >= 0.5 * FAILED_RESIDUAL ** 2:
             raise FitError("every start of the cycle fit ended in failed simulations; check the "
                            "string, the starting law values and the top speed")
+        # d(value)/d(coordinate) at the answer: the value itself for a log coordinate, the
+        # start's size for a relative one (standard errors are reported in the value's unit).
+        answer = physical(z)
+        self._unit_scale = {name: abs(answer[name]) if logarithmic[name] else scale[name]
+                            for name in free}
         self._store(free, physical, z, residuals, jacobian, model_of, term_names,
                     statistic_names, curve_names, measured, spread, counts, base_values, law,
                     start)
@@ -719,8 +724,7 @@ class CycleFit:
         self.relative_errors_ = dict(zip(free, relative.tolist(), strict=True))
         self.std_errors_ = {}
         for name, error in zip(free, relative, strict=True):
-            # A relative coordinate: the value times its error (log) or the scale times it.
-            self.std_errors_[name] = float(abs(values[name]) * error)
+            self.std_errors_[name] = float(self._unit_scale[name] * error)
         self.determined_ = {}
         for j, name in enumerate(free):
             partners = [free[i] for i in range(len(free))

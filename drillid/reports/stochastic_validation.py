@@ -52,7 +52,7 @@ def _fmt(value: float | None, digits: int = 2, unit: str = "") -> str:
     return f"{value:.{digits}f}{unit}"
 
 
-def stochastic_section(quick: bool = False) -> str:
+def stochastic_section(quick: bool = False, figures: Path | None = None) -> str:
     """Markdown section "Stochastic stability (issue 3)" for ``docs/validation.md``.
 
     ``quick=True``: 8 speeds x 20 samples x 1000 s and a 10-sample noise check (about a

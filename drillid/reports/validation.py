@@ -359,7 +359,7 @@ def write_validation(
     string_path: str | Path,
     params_path: str | Path,
     quick: bool = False,
-    extra_sections: list[Callable[[bool], str]] | None = None,
+    extra_sections: list[Callable[[bool, Path], str]] | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> Path:
     """Run every validation case and write the Markdown report to ``path``."""
@@ -384,7 +384,7 @@ def write_validation(
     sections.append(convergence_section(string, law, values, settings))
     for section in extra_sections or []:
         say(f"section {getattr(section, '__name__', section)}")
-        sections.append(section(quick))
+        sections.append(section(quick, figures))
     header = [
         "# Validation",
         "",

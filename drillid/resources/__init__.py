@@ -12,8 +12,8 @@ from pathlib import Path
 
 from drillid.errors import ConfigError
 
-__all__ = ["FIELD_RECORD", "FIELD_STRING", "PAPER_FIELD_CYCLES", "PAPER_PARAMETERS", "SHIPPED",
-           "resource_path"]
+__all__ = ["FIELD_RECORD", "FIELD_STRING", "PAPER_FIELD_CYCLES", "PAPER_PARAMETERS",
+           "PAPER_RECONSTRUCTED", "SHIPPED", "resource_path"]
 
 #: The paper's field string (Table 1), as ``calibration/field_string.toml``.
 FIELD_STRING = "field_string.toml"
@@ -22,6 +22,9 @@ PAPER_PARAMETERS = "paper.toml"
 #: The paper's field cycles as targets of a string-level fit, as
 #: ``calibration/paper_field_cycles.toml`` (never a default).
 PAPER_FIELD_CYCLES = "paper_field_cycles.toml"
+#: The paper's law refitted to those cycles by ``drillid calibrate --level cycles``, as
+#: ``calibration/paper_reconstructed.toml`` (labelled, never a default).
+PAPER_RECONSTRUCTED = "paper_reconstructed.toml"
 #: The shipped synthetic field record's data card (its CSV sits beside it).
 FIELD_RECORD = "synthetic_field_record.toml"
 #: Every shipped file and its human-readable copy in the repository.
@@ -29,6 +32,7 @@ SHIPPED = {
     FIELD_STRING: "calibration/field_string.toml",
     PAPER_PARAMETERS: "calibration/paper.toml",
     PAPER_FIELD_CYCLES: "calibration/paper_field_cycles.toml",
+    PAPER_RECONSTRUCTED: "calibration/paper_reconstructed.toml",
     FIELD_RECORD: "field_data/synthetic_field_record.toml",
     "synthetic_field_record.csv": "field_data/synthetic_field_record.csv",
 }

@@ -110,3 +110,11 @@ def test_study_case_runs_the_command_and_compares_with_the_former_step() -> None
     assert row(result, "largest change of mean gamma")["ok"]
     assert 0 < result["peak_memory_mb"] < 4096
     assert len(result["per_speed"]) == 3
+
+
+@pytest.mark.slow
+def test_cycles_case_recovers_the_twin_within_its_targets() -> None:
+    result = run_case("CYCLES")
+    assert row(result, "largest cycle statistic error")["ok"], result["cycle_errors"]
+    assert row(result, "law curve error against the truth")["ok"], result["curve_error"]
+    assert result["simulations"] > 0

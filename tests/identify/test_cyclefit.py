@@ -12,6 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from drillid.bench.cycles import STICKING_TRUTH
+from drillid.bench.reference import law_curve_error
 from drillid.data.cycles import CycleTargets
 from drillid.errors import ConfigError, DataError
 from drillid.identify.calibration import calibrate_cycles
@@ -22,10 +24,8 @@ from drillid.resources import FIELD_STRING, resource_path
 from drillid.simulate.runner import Simulator
 
 OMEGA = 12.6
-TRUTH = {"b2": 2.0, "b3": 2.0, "b4": 0.3, "b5": 1.1}
+TRUTH = STICKING_TRUTH
 START = {"b2": 1.4, "b3": 2.6, "b4": 0.3, "b5": 1.3}
-#: Speeds the torque curve is compared over (the issue's 1.5-25 rad/s).
-CURVE_SPEEDS = np.linspace(1.5, 25.0, 200)
 
 
 @pytest.fixture(scope="module")
@@ -53,9 +53,9 @@ def _relative_errors(model: dict[str, float], measured: dict[str, float]) -> dic
 
 
 def _curve_error(values: dict[str, float]) -> float:
+    """Torque-curve error over 1.5-25 rad/s, both hysteresis branches (numpy reference)."""
     law = BitRockLaw.named("paper")
-    truth = law.evaluate(CURVE_SPEEDS, 0.0, TRUTH)
-    return float(np.max(np.abs(law.evaluate(CURVE_SPEEDS, 0.0, values) / truth - 1)))
+    return law_curve_error(law.parameters.resolve(TRUTH), law.parameters.resolve(values))
 
 
 def test_cycle_fit_recovers_the_cycles_of_a_twin_from_a_wrong_start(twin_fit, truth_targets):
@@ -148,17 +148,20 @@ def test_twin_record_cycle_calibration_recovers_cycles_and_torque_curve(tmp_path
 
     data, _ = write_record(tmp_path / "twin.csv", None, law_values=TRUTH, duration=600.0,
                            seed=3)
+    # The cycle fit starts from the law-level fit with b2, b3, b5 moved away from the truth.
+    wrong = {"b2": 1.4, "b3": 2.6, "b5": 1.3}
     result = calibrate_cycles(data, string=resource_path(FIELD_STRING), record_smoothing_s=0.1,
-                              cycle_starts=2)
+                              cycle_starts=2, start_values=wrong)
     fit = result["cycle_fit"]
+    assert {name: fit.start_[name] for name in wrong} == wrong
     law_values = result["law_result"]["fit"].params_
     measured = fit.cycles_measured_
     errors = _relative_errors(fit.cycles_model_, measured)
     assert max(errors.values()) < 0.03, errors
     assert _curve_error(fit.params_) < 0.03
-    # The start (the law-level fit) was not the answer: it reproduces neither.
+    # The start was not the answer: ten times the final misfit, its torque curve 3 % off.
     assert fit.start_objective_ > 10 * fit.objective_
-    assert _curve_error(law_values) > 0.03 or fit.start_objective_ > 100
+    assert _curve_error({**law_values, **wrong}) > 0.03
     summary = result["summary"]
     assert {"period_s", "stick_s", "slip_s", "gamma"} <= set(summary["cycles"]["measured"])
     assert set(summary["cycles"]["measured"]) == set(summary["cycles"]["model"]) - {"n_cycles"}

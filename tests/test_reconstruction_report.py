@@ -1,0 +1,50 @@
+"""The validation section on the reconstructed parameter set (issue 12), at its quick size."""
+
+from __future__ import annotations
+
+import re
+
+import pytest
+
+from drillid.data.cycles import CycleTargets
+from drillid.model.params_io import ModelParameters
+from drillid.resources import (
+    PAPER_FIELD_CYCLES,
+    PAPER_PARAMETERS,
+    PAPER_RECONSTRUCTED,
+    resource_path,
+)
+
+
+def test_the_reconstructed_set_is_labelled_and_differs_from_the_printed_one_only_where_fitted():
+    reconstructed = ModelParameters.read(resource_path(PAPER_RECONSTRUCTED))
+    printed = ModelParameters.read(resource_path(PAPER_PARAMETERS))
+    assert reconstructed.metadata["description"].startswith("RECONSTRUCTED")
+    assert "never a default" in reconstructed.metadata["description"]
+    assert "4.1" in reconstructed.metadata["cycle_targets"]
+    assert reconstructed.metadata["command"].startswith("drillid calibrate --level cycles")
+    free = set(reconstructed.metadata["cycle_free"])
+    for name, value in printed.values.items():
+        if name not in free:
+            assert reconstructed.values[name] == value, name
+    assert any(reconstructed.values[name] != printed.values[name] for name in free)
+    assert reconstructed.psd is not None and reconstructed.psd.values == printed.psd.values
+    # Its recorded cycles are the targets it was fitted to.
+    targets = CycleTargets.from_toml(resource_path(PAPER_FIELD_CYCLES))
+    for name, statistic in targets.statistics.items():
+        assert reconstructed.metadata["cycle_measured"][name] == statistic.value
+
+
+@pytest.mark.slow
+def test_quick_reconstruction_section_reports_computed_numbers(tmp_path):
+    from drillid.reports.reconstruction_validation import reconstruction_section
+
+    text = reconstruction_section(quick=True, figures=tmp_path)
+    assert text.startswith("## The reconstructed parameter set (issue 12)")
+    assert "**Quick run**" in text
+    assert (tmp_path / "validation_reconstructed.png").stat().st_size > 10_000
+    # Every target statistic has a row with the field value, ours, and a verdict.
+    for name, value in (("stick_s", "2.82"), ("slip_s", "5.31"), ("gamma", "0.99")):
+        assert re.search(rf"\\| {name} \\(.*\\) \\| {value} \\|.*\\| (yes|no) \\|", text), name
+    assert "P(gamma > 0.5) at 20.5 rad/s is" in text
+    assert "Robust speed" in text
