@@ -9,6 +9,8 @@ blocks). ``drillid demo`` prints the same lines through :func:`echo_law_errors` 
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -80,6 +82,88 @@ def echo_where_it_fails(label: str, sentences: list[str]) -> None:
         click.echo(f"  - {sentence}")
 
 
+#: Keys of a ``dynamic_comparison`` result that go to the JSON payload.
+DYNAMIC_KEYS = ("drive", "omega_rad_s", "stick_threshold_rad_s", "measured", "simulated",
+                "relative_errors", "mean_abs_relative_error", "n_scored_statistics")
+
+
+def dynamic_payload(label: str, result: dict[str, Any]) -> dict[str, Any]:
+    """The JSON part of a :func:`~drillid.diagnose.compare.dynamic_comparison` result."""
+    return {"model": label, **{k: result[k] for k in DYNAMIC_KEYS if k in result}}
+
+
+def _value(value: float) -> str:
+    return f"{value:.4g}" if math.isfinite(value) else "n/a"
+
+
+def _error(value: float) -> str:
+    return f"{100 * value:+.1f} %" if math.isfinite(value) else "n/a"
+
+
+def dynamic_table(models: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
+    """The lines of the string-level table: statistic | measured | each model (error %).
+
+    Parameters
+    ----------
+    models
+        ``(column heading, dynamic_comparison result)`` pairs, all on the same record (the
+        measured column is the first's). One model: columns ``model`` and ``error``; several:
+        one ``heading (error %)`` column each.
+    """
+    from drillid.diagnose.compare import UNSCORED
+
+    measured = models[0][1]["measured"]
+    single = len(models) == 1
+    header = ["statistic", "measured"] + (["model", "error"] if single else
+                                          [f"{name} (error %)" for name, _ in models])
+    rows = [header]
+    for key, value in measured.items():
+        row = [key, _value(value)]
+        for _, result in models:
+            simulated = _value(result["simulated"][key])
+            error = result["relative_errors"][key]
+            shown = "not scored" if key in UNSCORED else _error(error)
+            if single:
+                row += [simulated, shown]
+            else:
+                row.append(simulated if simulated == shown == "n/a" else f"{simulated} ({shown})")
+        rows.append(row)
+    mean = ["mean |error|", ""]
+    for _, result in models:
+        text = (f"{_error(result['mean_abs_relative_error']).lstrip('+')} over "
+                f"{result['n_scored_statistics']}")
+        mean += ["", text] if single else [text]
+    rows.append(mean)
+    widths = [max(len(row[i]) for row in rows) for i in range(len(header))]
+    return ["  " + "  ".join(cell.ljust(w) if i == 0 else cell.rjust(w)
+                             for i, (cell, w) in enumerate(zip(row, widths, strict=True)))
+            for row in rows]
+
+
+def echo_dynamic_level(models: Sequence[tuple[str, str, dict[str, Any]]]) -> None:
+    """Print the string level of one model (measured | model | error) or of a before and an
+    after model (measured | before (error %) | after (error %)).
+
+    Parameters
+    ----------
+    models
+        ``(role, law label, dynamic_comparison result)``; the role (``before``, ``after``)
+        heads the model's column when there are several.
+    """
+    drive = models[0][2]["drive"]
+    if len(models) == 1:
+        click.echo(f"dynamic level, model {models[0][1]} on the string driven by the {drive} "
+                   "top speed: cycle statistics, measured vs simulated")
+    else:
+        click.echo(f"dynamic level, the string driven by the {drive} top speed: cycle "
+                   "statistics, measured vs simulated by "
+                   + ", ".join(f"{role} = model {label}" for role, label, _ in models))
+    for line in dynamic_table([(role, result) for role, _, result in models]):
+        click.echo(line)
+    click.echo("  (error: (simulated - measured) / |measured|; the mean is over the statistics "
+               "both have, n/a where the series has no complete stick-slip cycle)")
+
+
 def _metrics(comparison: Any) -> dict[str, Any]:
     """The metrics without the refitted values (a dict of parameters, not a metric)."""
     return {k: v for k, v in comparison.metrics.items() if k != "refit_values"}
@@ -130,18 +214,19 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
         payload["after"] = {"model": second.law.label, **_metrics(after)}
         echo_law_errors(second.law.label, after.metrics, prefix="after: ")
     dynamic_result = None
+    dynamic_after = None
     if dynamic and "top_speed_rad_s" in record.frame.columns:
         from drillid.model.string import StringDescription
 
         string = StringDescription.from_toml(string_path or DEFAULT_STRING)
         dynamic_result = dynamic_comparison(record, parameters.law, parameters.values, string)
-        payload["dynamic_level"] = {k: dynamic_result[k] for k in
-                                    ("drive", "omega_rad_s", "measured", "simulated",
-                                     "relative_errors", "mean_abs_relative_error")}
-        click.echo(f"dynamic level, model {label} on the string (measured vs simulated): "
-                   + ", ".join(f"{k} {dynamic_result['measured'][k]:.3g} vs "
-                               f"{dynamic_result['simulated'][k]:.3g}"
-                               for k in dynamic_result["measured"]))
+        payload["dynamic_level"] = dynamic_payload(label, dynamic_result)
+        models = [("before", label, dynamic_result)]
+        if after is not None:
+            dynamic_after = dynamic_comparison(record, after.law, after.values, string)
+            payload["dynamic_level_after"] = dynamic_payload(after.law.label, dynamic_after)
+            models.append(("after", after.law.label, dynamic_after))
+        echo_dynamic_level(models)
     if predictions_path is not None:
         from drillid.serialize import write_text_atomic
 
@@ -164,7 +249,9 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
             figures.append(before_after(comparison.predictions, after.predictions,
                                         report_dir / "before_after.png",
                                         (label, after.law.label)).name)
-        text = compare_markdown(metrics, sentences, label, figures, dynamic_result)
+        text = compare_markdown(metrics, sentences, label, figures, dynamic_result,
+                                dynamic_after=dynamic_after,
+                                after_label=None if after is None else after.law.label)
         write_text_atomic(report_dir / "compare.md", text)
         write_json(report_dir / "compare.json", payload)
         click.echo(f"report: {report_dir / 'compare.md'}")

@@ -73,6 +73,30 @@ def _compare_and_map(record: Any, law: Any, values: dict[str, float], psd: Any, 
     return comparison, sentences, path
 
 
+def _string_level(record: Any, paper: Any, law: Any, fitted: dict[str, float]
+                  ) -> dict[str, Any] | None:
+    """The string driven by the record's top speed with the paper's law (printed values) and
+    with the refitted law that has the verdict: cycle statistics measured vs each model
+    (printed; one simulation of the record's length per model). None, said so, when the record
+    has no top speed."""
+    from drillid.cli.compare import dynamic_payload, echo_dynamic_level
+    from drillid.diagnose.compare import dynamic_comparison
+    from drillid.model.string import StringDescription
+
+    click.echo("\nstring level: cycle statistics before and after, measured vs model")
+    if "top_speed_rad_s" not in record.frame.columns:
+        click.echo("  the record has no top speed (top_speed_rad_s): no string-level comparison")
+        return None
+    string = StringDescription.from_toml(DEFAULT_STRING)
+    before = dynamic_comparison(record, paper.law, paper.values, string)
+    after = dynamic_comparison(record, law, fitted, string)
+    echo_dynamic_level([("before", f"{paper.law.label} (printed values)", before),
+                        ("after", f"{law.label} (refitted)", after)])
+    return {"measured": before["measured"],
+            "before": dynamic_payload(paper.law.label, before),
+            "after": dynamic_payload(law.label, after)}
+
+
 def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
                       window: tuple[float, float] | None) -> dict[str, Any]:
     """Compare, locate, diagnose, add: the story of ``docs/notebooks/discrepancy_story.py``.
@@ -173,6 +197,7 @@ def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
         figure,
     ]
     summary["after"] = {"law": law.label, "metrics": a, "where_it_fails": remaining}
+    summary["string_level"] = _string_level(record, paper, law, fitted)
     summary["error"] = {
         "cv_rmse_before_Nm": m["cv_rmse_Nm"], "cv_rmse_after_Nm": a["cv_rmse_Nm"],
         "fit_rmse_before_Nm": m["refit_rmse_Nm"], "fit_rmse_after_Nm": a["rmse_Nm"],

@@ -12,9 +12,12 @@ Law level (:func:`compare_law`)
 Dynamic level (:func:`dynamic_comparison`)
     A simulation of the calibrated string driven by the measured top speed when the record has
     one (the ``top_drive`` effect) or by its mean otherwise, compared with the measured bit speed
-    through cycle statistics (period, stick and slip durations, gamma, peak speed) and the bit
-    speed spectra. The simulation is deterministic (no eta): cycle statistics are averages over
-    the record, which eta changes little at the paper's amplitude. Whether the measured drive
+    through cycle statistics (period, stick and slip durations, gamma, peak speed, and the
+    torque on bit as the bit approaches stick and at the top of a slip:
+    :class:`drillid.data.cycles.CycleTargets` on the record,
+    :func:`drillid.data.cycles.trace_statistics` on the simulation) and the bit speed spectra.
+    The simulation is deterministic (no eta): cycle statistics are averages over the record,
+    which eta changes little at the paper's amplitude. Whether the measured drive
     matters is scored by the diagnosis (:mod:`drillid.diagnose.dynamic`).
 """
 
@@ -191,6 +194,59 @@ def _cycle_statistics(metrics) -> dict[str, float]:
     }
 
 
+#: Statistics shown but left out of ``mean_abs_relative_error``: the lowest speed is about zero
+#: in stick, so its relative error means nothing.
+UNSCORED = ("min_speed_rad_s",)
+#: The torque statistics of :mod:`drillid.data.cycles` the dynamic level adds to the durations.
+TORQUE_STATISTICS = ("torque_stick_onset_Nm", "torque_slip_top_Nm")
+
+
+class _RecordingSimulator:
+    """A simulator that keeps the result of its last run (:func:`simulate_record` returns the
+    bit speed only; the torque statistics need the simulated torque on bit too)."""
+
+    def __init__(self, simulator: Any) -> None:
+        self._simulator = simulator
+        self.result: Any = None
+
+    def run(self, *args: Any, **kwargs: Any) -> Any:
+        self.result = self._simulator.run(*args, **kwargs)
+        return self.result
+
+
+def _record_grid_torque(result: Any, time: np.ndarray, warmup_s: float) -> np.ndarray:
+    """The simulated torque on bit on the record's time grid (``simulate_record``'s warm-up:
+    a whole number of record steps before the record's first sample)."""
+    dt = float(np.median(np.diff(time)))
+    warm = int(round(warmup_s / dt))
+    return np.interp(time - time[0] + warm * dt, result.time, result.torque_on_bit)
+
+
+def _measured_torques(frame: pd.DataFrame, omega: float, threshold: float) -> dict[str, float]:
+    """The record's torque statistics per complete cycle (NaN without the torque column or
+    with fewer than two complete cycles)."""
+    from drillid.data.cycles import CycleTargets
+
+    nan = dict.fromkeys(TORQUE_STATISTICS, math.nan)
+    try:
+        targets = CycleTargets.from_record(frame, omega, threshold_rad_s=threshold,
+                                           source="record")
+    except DataError as error:
+        logger.info("no measured torque statistics: %s", error)
+        return nan
+    return {name: (targets.statistics[name].value if name in targets.statistics else math.nan)
+            for name in TORQUE_STATISTICS}
+
+
+def _simulated_torques(time: np.ndarray, speed: np.ndarray, torque: np.ndarray, omega: float,
+                       threshold: float) -> dict[str, float]:
+    """The same torque statistics of the (noiseless) simulated trace, interpolated crossings."""
+    from drillid.data.cycles import trace_statistics
+
+    statistics = trace_statistics(time, speed, torque, omega, threshold)
+    return {name: float(statistics[name]) for name in TORQUE_STATISTICS}
+
+
 def _spectrum(speed: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
     from scipy.signal import welch
 
@@ -224,6 +280,18 @@ def dynamic_comparison(
         ``"constant"`` (its mean) or ``"auto"`` (measured).
     warmup_s
         Simulated time before the record starts, at the first measured inputs.
+
+    Returns
+    -------
+    dict
+        ``measured`` and ``simulated`` (statistic -> value: the durations, gamma, peak and
+        lowest speed, and :data:`TORQUE_STATISTICS`; NaN where the series has no complete
+        cycle), ``relative_errors`` ((simulated - measured) / |measured|),
+        ``mean_abs_relative_error`` (over the finite errors but those of :data:`UNSCORED`) and
+        ``n_scored_statistics`` (how many: a model without stick has no stick or slip
+        duration, so two means can be over different statistics), ``drive``,
+        ``omega_rad_s``, ``top_speed_std_rad_s``, ``stick_threshold_rad_s``, ``spectra``,
+        ``simulated_series`` (time, bit speed) and ``simulated_torque`` on the same grid.
     """
     from drillid.diagnose.dynamic import simulate_record
     from drillid.simulate.metrics import analyse
@@ -238,14 +306,21 @@ def dynamic_comparison(
         raise ConfigError(f"drive must be 'auto', 'measured' or 'constant', got {drive!r}")
     drive = "measured" if drive == "auto" else drive
     time = frame["time_s"].to_numpy(dtype=float)
-    rate = 1.0 / float(np.median(np.diff(time)))
+    dt = float(np.median(np.diff(time)))
+    rate = 1.0 / dt
     speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
+    if simulator is None:  # simulate_record's own default, made here to keep its torque
+        from drillid.simulate.runner import Simulator
+
+        simulator = Simulator(string, law, output_dt=dt)
+    recording = _RecordingSimulator(simulator)
     run = simulate_record(data, law, values, string,
                           ["top_drive"] if drive == "measured" else [], warmup_s=warmup_s,
-                          simulator=simulator)
+                          simulator=recording)
     omega = run.omega
     sim_time = run.time - time[0]
     sim_speed = run.bit_speed
+    sim_torque = _record_grid_torque(recording.result, time, warmup_s)
     # The measured speed carries sensor noise around zero in stick: the stick threshold is the
     # record's own (five noise levels), for both series so they are judged alike.
     threshold = max(float(stick_threshold(speed)), 0.05)
@@ -253,15 +328,16 @@ def dynamic_comparison(
                                stick_threshold=threshold)
     simulated_metrics = analyse(sim_time, sim_speed, omega, steady_from=0.0,
                                 stick_threshold=threshold)
-    measured = _cycle_statistics(measured_metrics)
-    simulated = _cycle_statistics(simulated_metrics)
+    measured = _cycle_statistics(measured_metrics) | _measured_torques(frame, omega, threshold)
+    simulated = _cycle_statistics(simulated_metrics) | _simulated_torques(
+        sim_time, sim_speed, sim_torque, omega, threshold)
     errors = {}
     for key in measured:
         if math.isfinite(measured[key]) and math.isfinite(simulated[key]) and measured[key]:
             errors[key] = (simulated[key] - measured[key]) / abs(measured[key])
         else:
             errors[key] = math.nan
-    finite = [abs(v) for k, v in errors.items() if math.isfinite(v) and k != "min_speed_rad_s"]
+    finite = [abs(v) for k, v in errors.items() if math.isfinite(v) and k not in UNSCORED]
     f_measured, p_measured = _spectrum(speed, rate)
     f_simulated, p_simulated = _spectrum(sim_speed, rate)
     top = fill_gaps(frame["top_speed_rad_s"].to_numpy(dtype=float),
@@ -274,7 +350,10 @@ def dynamic_comparison(
         "simulated": simulated,
         "relative_errors": errors,
         "mean_abs_relative_error": float(np.mean(finite)) if finite else math.nan,
+        "n_scored_statistics": len(finite),
         "spectra": {"measured": (f_measured, p_measured),
                     "simulated": (f_simulated, p_simulated)},
         "simulated_series": (sim_time, sim_speed),
+        "simulated_torque": sim_torque,
+        "stick_threshold_rad_s": threshold,
     }

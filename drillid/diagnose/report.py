@@ -63,8 +63,20 @@ def _number(value: Any, digits: int = 4) -> str:
     return f"{value:.{digits}g}"
 
 
+def _percent(value: Any) -> str:
+    if value is None or not math.isfinite(value):
+        return "n/a"
+    return f"{100 * value:+.1f} %"
+
+
 def compare_markdown(metrics: dict[str, Any], sentences: list[str], label: str,
-                     figures: list[str], dynamic: dict[str, Any] | None = None) -> str:
+                     figures: list[str], dynamic: dict[str, Any] | None = None, *,
+                     dynamic_after: dict[str, Any] | None = None,
+                     after_label: str | None = None) -> str:
+    """Report of ``drillid compare``: the law-level errors, where the model fails and, with
+    ``dynamic`` (a :func:`~drillid.diagnose.compare.dynamic_comparison` result), the cycle
+    statistics measured vs simulated with their relative errors, also for the ``after`` model
+    when ``dynamic_after`` is given."""
     # The first two rows are the parameter file's values as given; the cross-validated row is
     # the same structure refitted on the other blocks: two different models, said so per row.
     lines = [f"# Model vs measurements: {label}", "",
@@ -78,10 +90,23 @@ def compare_markdown(metrics: dict[str, Any], sentences: list[str], label: str,
              "## Where it fails", ""]
     lines += [f"- {s}" for s in sentences]
     if dynamic is not None:
+        models = [(label, dynamic)]
+        if dynamic_after is not None:
+            models = [(f"before: {label}", dynamic),
+                      (f"after: {after_label or 'after'}", dynamic_after)]
         lines += ["", f"## Dynamic level (string driven by the {dynamic['drive']} top speed)", "",
-                  "| statistic | measured | simulated |", "|---|---|---|"]
+                  "Cycle statistics measured vs simulated; error (simulated - measured) / "
+                  "|measured|.", "",
+                  "| statistic | measured | " + " | ".join(f"{name} | error"
+                                                          for name, _ in models) + " |",
+                  "|---|---|" + "---|---|" * len(models)]
         for key, value in dynamic["measured"].items():
-            lines.append(f"| {key} | {_number(value)} | {_number(dynamic['simulated'][key])} |")
+            cells = [f"{_number(result['simulated'][key])} | "
+                     f"{_percent(result['relative_errors'][key])}" for _, result in models]
+            lines.append(f"| {key} | {_number(value)} | " + " | ".join(cells) + " |")
+        lines.append("| mean abs. error (min_speed_rad_s not scored) | | " + " | ".join(
+            f"| {_percent(result['mean_abs_relative_error']).lstrip('+')} over "
+            f"{result.get('n_scored_statistics', '-')}" for _, result in models) + " |")
     lines += ["", "## Figures", ""] + [f"![]({f})" for f in figures]
     return "\n".join(lines) + "\n"
 
