@@ -3,10 +3,11 @@
 The record is a twin made by the synthetic generator (:func:`drillid.synth.write_record`,
 50 Hz, sensor noise, eta, 0.1 s smoothing) from :data:`STICKING_TRUTH`, a velocity-weakening
 change of the paper's law whose bit fully sticks at 12.6 rad/s. ``calibrate --level cycles``
-runs as a user runs it (law-level fit, then the cycle fit of b2, b3, b5 from its values with
-the record's smoothing declared). Reported: the wall time, the simulations it needed and their
-cost, and how close the answer's cycles and torque curve are to the truth (the curve by
-:func:`drillid.bench.reference.law_curve_error`, numpy, both hysteresis branches).
+runs as a user runs it (law-level fit, then the cycle fit of b2, b3, b5 with the record's
+smoothing declared), except that the cycle fit starts from :data:`WRONG_START`. Reported: the
+wall time, the simulations it needed, and how close the answer's cycles and torque curve are to
+the truth (the curve by :func:`drillid.bench.reference.law_curve_error`, numpy, both hysteresis
+branches).
 """
 
 from __future__ import annotations
@@ -21,6 +22,10 @@ TARGET_SECONDS = 300.0
 STICKING_TRUTH = {"b2": 2.0, "b3": 2.0, "b4": 0.3, "b5": 1.1}
 #: Accuracy the field-cycles issue asks of a twin: cycles and torque curve within 3 %.
 TARGET_ERROR = 0.03
+#: Where the cycle fit starts: the law-level fit's values with these moved away from the truth
+#: (the issue asks for recovery "from a start that is not the answer"; the law-level fit of a
+#: record can already be close).
+WRONG_START = {"b2": 1.4, "b3": 2.6, "b5": 1.3}
 
 
 def run(quick: bool = False) -> dict[str, Any]:
@@ -38,14 +43,16 @@ def run(quick: bool = False) -> dict[str, Any]:
                                duration=duration, seed=5)
         started = time.perf_counter()
         result = calibrate_cycles(data, string=resource_path(FIELD_STRING),
-                                  record_smoothing_s=0.1, cycle_starts=2 if quick else 6)
+                                  record_smoothing_s=0.1, cycle_starts=2 if quick else 6,
+                                  start_values=WRONG_START)
         wall = time.perf_counter() - started
     fit = result["cycle_fit"]
     cycle_errors = {name: abs(fit.cycles_model_[name] / value - 1)
                     for name, value in fit.cycles_measured_.items()}
     worst = max(cycle_errors, key=cycle_errors.get)
     curve = law_curve_error(truth, fit.params_)
-    start_curve = law_curve_error(truth, result["law_result"]["fit"].params_)
+    start_curve = law_curve_error(truth, {**result["law_result"]["fit"].params_,
+                                          **WRONG_START})
     rows = [
         {"metric": "cycle calibration wall time (law fit + cycle fit)", "value": round(wall, 1),
          "unit": "s", "target": f"<= {TARGET_SECONDS:g}", "ok": wall <= TARGET_SECONDS},
@@ -57,7 +64,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         {"metric": "law curve error against the truth, 1.5-25 rad/s, both branches", "value":
          round(100 * curve, 2), "unit": "%", "target": f"<= {100 * TARGET_ERROR:g}",
          "ok": curve <= TARGET_ERROR},
-        {"metric": "law curve error of the start (the law-level fit)", "value":
+        {"metric": "law curve error of the start", "value":
          round(100 * start_curve, 2), "unit": "%", "target": "", "ok": True},
         {"metric": "objective: start -> answer", "value":
          f"{fit.start_objective_:.4g} -> {fit.objective_:.4g}", "unit": "", "target": "",
@@ -66,4 +73,6 @@ def run(quick: bool = False) -> dict[str, Any]:
     return {"case": "CYCLES", "wall_s": wall, "simulations": fit.n_simulations_,
             "record_s": duration, "cycle_errors": cycle_errors, "curve_error": curve,
             "start_curve_error": start_curve, "values": fit.values_, "truth": STICKING_TRUTH,
-            "ipopt_status": fit.ipopt_status_, "rows": rows}
+            "ipopt_status": fit.ipopt_status_, "start": dict(fit.start_),
+            "objective": fit.objective_, "start_objective": fit.start_objective_,
+            "summary": result["summary"], "rows": rows}

@@ -288,8 +288,8 @@ def dynamic_comparison(
         lowest speed, and :data:`TORQUE_STATISTICS`; NaN where the series has no complete
         cycle), ``relative_errors`` ((simulated - measured) / |measured|),
         ``mean_abs_relative_error`` (over the finite errors but those of :data:`UNSCORED`) and
-        ``n_scored_statistics`` (how many: a model without stick has no stick or slip
-        duration, so two means can be over different statistics), ``drive``,
+        ``n_scored_statistics`` (how many: a model whose bit never sticks scores a stick of
+        0 s, so it is not scored on fewer statistics than one that sticks), ``drive``,
         ``omega_rad_s``, ``top_speed_std_rad_s``, ``stick_threshold_rad_s``, ``spectra``,
         ``simulated_series`` (time, bit speed) and ``simulated_torque`` on the same grid.
     """
@@ -331,6 +331,11 @@ def dynamic_comparison(
     measured = _cycle_statistics(measured_metrics) | _measured_torques(frame, omega, threshold)
     simulated = _cycle_statistics(simulated_metrics) | _simulated_torques(
         sim_time, sim_speed, sim_torque, omega, threshold)
+    if not simulated_metrics.sticks and math.isfinite(simulated["period_s"]):
+        # A model whose bit never sticks has a stick of 0 s and slips for the whole cycle (the
+        # convention of drillid.data.cycles.trace_statistics): a -100 % error where the record
+        # sticks, not a statistic left out of the mean.
+        simulated["stick_s"], simulated["slip_s"] = 0.0, simulated["period_s"]
     errors = {}
     for key in measured:
         if math.isfinite(measured[key]) and math.isfinite(simulated[key]) and measured[key]:

@@ -113,8 +113,22 @@ def test_study_case_runs_the_command_and_compares_with_the_former_step() -> None
 
 
 @pytest.mark.slow
-def test_cycles_case_recovers_the_twin_within_its_targets() -> None:
+def test_cycles_case_recovers_the_twin_from_a_start_that_is_not_the_answer() -> None:
+    """The field-cycles issue's twin test: a record made by the synthetic generator from a
+    sticking law (50 Hz, noise, eta, smoothing); the cycle fit, started away from the truth,
+    brings the cycle statistics and the torque curve (numpy reference, both branches) within
+    3 %."""
+    from drillid.bench.cycles import WRONG_START
+
     result = run_case("CYCLES")
     assert row(result, "largest cycle statistic error")["ok"], result["cycle_errors"]
     assert row(result, "law curve error against the truth")["ok"], result["curve_error"]
+    # The start was not the answer: ten times the final misfit, its curve more than 3 % off.
+    assert {name: result["start"][name] for name in WRONG_START} == WRONG_START
+    assert result["start_objective"] > 10 * result["objective"]
+    assert result["start_curve_error"] > 0.03
+    summary = result["summary"]
+    assert {"period_s", "stick_s", "slip_s", "gamma"} <= set(summary["cycles"]["measured"])
+    assert set(summary["cycles"]["measured"]) == set(summary["cycles"]["model"]) - {"n_cycles"}
+    assert set(summary["determined_by"]) == set(summary["free"])
     assert result["simulations"] > 0

@@ -75,12 +75,15 @@ def test_true_model_reproduces_the_records_torque_statistics(sticking, true_resu
 
 
 def test_the_paper_law_misses_the_stick_onset_torque(paper_result) -> None:
-    """The law without stiction never sticks: no stick duration, and a torque approaching stick
-    outside the true model's tolerance."""
-    assert math.isnan(paper_result["simulated"]["stick_s"])
+    """The law without stiction never sticks: its stick lasts 0 s (a -100 % error where the
+    record sticks, counted in the mean, not left out of it), it slips for the whole cycle, and
+    its torque approaching stick is outside the true model's tolerance."""
+    simulated = paper_result["simulated"]
+    assert simulated["stick_s"] == 0.0 and simulated["slip_s"] == simulated["period_s"]
+    assert paper_result["relative_errors"]["stick_s"] == -1.0
     assert abs(paper_result["relative_errors"]["torque_stick_onset_Nm"]) > TOLERANCE[
         "torque_stick_onset_Nm"]
-    assert paper_result["n_scored_statistics"] == 5
+    assert paper_result["n_scored_statistics"] == 7
 
 
 def test_fewer_than_two_cycles_gives_nan_torques(sticking) -> None:
@@ -96,13 +99,13 @@ def test_tables_of_one_and_two_models(true_result, paper_result, capsys) -> None
     single = capsys.readouterr().out
     header = single.splitlines()[1].split()
     assert header == ["statistic", "measured", "model", "error"]
-    assert "torque_slip_top_Nm" in single and "over 5" in single
+    assert "torque_slip_top_Nm" in single and "over 7" in single
 
     echo_dynamic_level([("before", PAPER.law.label, paper_result),
                         ("after", "true", true_result)])
     double = capsys.readouterr().out
     assert "before (error %)" in double and "after (error %)" in double
-    assert "over 5" in double and "over 7" in double
+    assert "over 7" in double
 
     text = compare_markdown({"rmse_Nm": 1.0, "nrmse": 0.1, "cv_rmse_Nm": 1.0, "n_used": 1,
                              "n_samples": 1}, [], PAPER.law.label, [], paper_result,
@@ -136,7 +139,7 @@ def test_compare_after_shows_the_string_level_before_and_after(sticking, tmp_pat
     assert after["model"] == sticking.law.label and before["model"] == PAPER.law.label
     assert set(TORQUE_STATISTICS) <= set(after["simulated"])
     assert after["mean_abs_relative_error"] < before["mean_abs_relative_error"]
-    assert after["n_scored_statistics"] > before["n_scored_statistics"]
+    assert after["n_scored_statistics"] == before["n_scored_statistics"] == 7
 
 
 def test_demo_string_level_before_and_after(sticking, tmp_path: Path, capsys) -> None:

@@ -3,7 +3,8 @@
 Twin experiments: the truth is a velocity-weakening change of the paper's law whose bit fully
 sticks at 12.6 rad/s (b2 = b3 = 2, b4 = 0.3, b5 = 1.1). The fit starts elsewhere; the tests
 check that the start was not already the answer, then that the answer reproduces the truth's
-cycle statistics and torque curve.
+cycle statistics and torque curve. The same on a noisy record made by the synthetic generator is
+the CYCLES benchmark's test (``tests/bench/test_cases.py``).
 """
 
 from __future__ import annotations
@@ -137,32 +138,3 @@ def test_a_record_without_stick_has_no_cycles_to_fit(string):
                           "torque_on_bit_Nm": result.torque_on_bit})
     with pytest.raises(DataError, match="complete stick-slip cycle"):
         CycleTargets.from_record(frame, OMEGA)
-
-
-@pytest.mark.slow
-def test_twin_record_cycle_calibration_recovers_cycles_and_torque_curve(tmp_path):
-    """The issue's twin: a record made by drillid synth (50 Hz, sensor noise, eta, 0.1 s
-    smoothing) from the sticking law; `calibrate --level cycles` starts from the law-level fit
-    and must bring the cycle statistics and the torque curve within 3 % of the truth."""
-    from drillid.synth import write_record
-
-    data, _ = write_record(tmp_path / "twin.csv", None, law_values=TRUTH, duration=600.0,
-                           seed=3)
-    # The cycle fit starts from the law-level fit with b2, b3, b5 moved away from the truth.
-    wrong = {"b2": 1.4, "b3": 2.6, "b5": 1.3}
-    result = calibrate_cycles(data, string=resource_path(FIELD_STRING), record_smoothing_s=0.1,
-                              cycle_starts=2, start_values=wrong)
-    fit = result["cycle_fit"]
-    assert {name: fit.start_[name] for name in wrong} == wrong
-    law_values = result["law_result"]["fit"].params_
-    measured = fit.cycles_measured_
-    errors = _relative_errors(fit.cycles_model_, measured)
-    assert max(errors.values()) < 0.03, errors
-    assert _curve_error(fit.params_) < 0.03
-    # The start was not the answer: ten times the final misfit, its torque curve 3 % off.
-    assert fit.start_objective_ > 10 * fit.objective_
-    assert _curve_error({**law_values, **wrong}) > 0.03
-    summary = result["summary"]
-    assert {"period_s", "stick_s", "slip_s", "gamma"} <= set(summary["cycles"]["measured"])
-    assert set(summary["cycles"]["measured"]) == set(summary["cycles"]["model"]) - {"n_cycles"}
-    assert set(summary["determined_by"]) == set(summary["free"])
