@@ -52,6 +52,7 @@ from drillid.data.preprocess import moving_average, smoothing_window
 from drillid.errors import ConfigError, DataError, FitError, SimulationError
 from drillid.model.law import BitRockLaw
 from drillid.model.string import StringDescription
+from drillid.simulate.convergence import resolve_step
 from drillid.simulate.runner import Simulator
 
 logger = logging.getLogger(__name__)
@@ -519,8 +520,6 @@ class CycleFit:
             spread = np.concatenate([spread, torque_curve.spread])
             counts = np.concatenate([counts, torque_curve.counts.astype(float)])
         term_names = [*statistic_names, *curve_names]
-        from drillid.simulate.convergence import resolve_step
-
         start_law = {**base_values, **{k: v for k, v in start.items() if damping_mode(k) is None}}
         dt, _ = resolve_step(self.dt, self.string, law, start_law, [targets.omega_rad_s])
         self.dt_ = dt
