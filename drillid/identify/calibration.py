@@ -467,6 +467,8 @@ def calibrate_cycles(
         "cycle_objective": cycle_fit.objective_,
         "cycle_start_objective": cycle_fit.start_objective_,
         "cycle_simulations": cycle_fit.n_simulations_,
+        "cycle_step_s": cycle_fit.dt_ if cycle_fit.dt_ is not None else "scheme default",
+        "cycle_step_rounds_s": [step for step in cycle_fit.step_rounds_ if step is not None],
         "cycle_ipopt_status": cycle_fit.ipopt_status_,
         "cycle_measured": dict(cycle_fit.cycles_measured_),
         "cycle_model": dict(cycle_fit.cycles_model_),

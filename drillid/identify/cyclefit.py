@@ -76,6 +76,10 @@ SHARE_NAMED = 0.1
 SPREAD = 3.0
 #: Largest factor a fitted value may move by from its start (see CycleFit.fit).
 RANGE = 10.0
+#: Times the step may be refined at the answer, and how many of the best ends are run again
+#: (besides every start) at the finer step.
+MAX_STEP_ROUNDS = 3
+POLISHED = 3
 #: Residual given to every term when a simulation fails (blow-up): far worse than any fit.
 FAILED_RESIDUAL = 1e3
 _DAMPING_PREFIX = "zeta"
@@ -388,6 +392,10 @@ class CycleFit:
         Parameter -> whether it is separately determined.
     n_simulations_ : int
         Simulations run (all starts, differences and the final Jacobian).
+    dt_ : float or None
+        Integrator step of the answer's simulations [s] (None: the scheme's default).
+    step_rounds_ : list
+        The steps fitted at: the start's choice, then each refinement the answer needed.
     ipopt_status_ : str
         Return status of the winning start.
     starts_ : list of dict
@@ -522,8 +530,8 @@ class CycleFit:
         term_names = [*statistic_names, *curve_names]
         start_law = {**base_values, **{k: v for k, v in start.items() if damping_mode(k) is None}}
         dt, _ = resolve_step(self.dt, self.string, law, start_law, [targets.omega_rad_s])
-        self.dt_ = dt
-        simulator = Simulator(self.string, law, dt=dt)
+        # The simulator is replaced when the step is re-checked at the answer (see below).
+        state = {"dt": dt, "simulator": Simulator(self.string, law, dt=dt)}
         counter = {"simulations": 0}
         cache: dict[tuple[float, ...], tuple[np.ndarray, dict[str, float]]] = {}
 
@@ -533,7 +541,7 @@ class CycleFit:
             string = self._with_damping(values)
             counter["simulations"] += 1
             try:
-                result = simulator.with_string(string).run(
+                result = state["simulator"].with_string(string).run(
                     targets.omega_rad_s, self.duration, law_values,
                     **({"eta": self.eta} if self.eta is not None else {}))
             except SimulationError as error:
@@ -614,9 +622,8 @@ class CycleFit:
 
             iterator = tqdm(start_points, desc="cycle fit starts", unit="start")
         self.starts_ = []
-        best: tuple[float, np.ndarray, str] | None = None
-        start_objective = 0.5 * float(np.sum(residuals(start_points[0]) ** 2))
-        for z0 in iterator:
+
+        def solve(z0: np.ndarray) -> tuple[float, np.ndarray, str]:
             stagnation.history.clear()
             try:
                 solution = solver(x0=z0, lbx=z_lower, ubx=z_upper)
@@ -629,11 +636,52 @@ class CycleFit:
                 status, z = f"error: {error}", z0
             value = 0.5 * float(np.sum(residuals(z) ** 2))
             self.starts_.append({"start": physical(z0), "values": physical(z), "status": status,
-                                 "objective": value})
-            if best is None or value < best[0]:
-                best = (value, z, status)
-        assert best is not None
-        value, z, status = best
+                                 "objective": value, "dt_s": state["dt"]})
+            return value, z, status
+
+        ends = [solve(z0) for z0 in iterator]
+        # The step was chosen for the starting values; a law far from them can need a finer
+        # one, and a fit at too coarse a step learns the discretisation error (measured on the
+        # paper's targets: the answer at 20 ms, period 6.74 s and gamma 1.03, is period 8.61 s
+        # and gamma 1.32 at its own accurate step, 5 ms). So the step is checked again at the
+        # answer and, while it must shrink, every start is run again at the new step, and the
+        # best ends too (polishing only the ends does not do: the landscape at the accurate
+        # step is another one, measured on the same targets: polished, 9.19; from the starts,
+        # see docs/calibration.md).
+        self.step_rounds_ = [state["dt"]]
+        self.warnings_step_: list[str] = []
+        for _ in range(MAX_STEP_ROUNDS):
+            value, z, _status = min(ends, key=lambda end: end[0])
+            answer_law = {**base_values, **{k: v for k, v in physical(z).items()
+                                            if damping_mode(k) is None}}
+            try:
+                finer, _ = resolve_step(self.dt, self._with_damping(physical(z)), law,
+                                        answer_law, [targets.omega_rad_s])
+            except SimulationError as error:
+                # The check's fine-step reference runs failed for this law: keep the step,
+                # and say so (the answer's accuracy is then unverified).
+                self.warnings_step_ = [f"the step could not be checked at the answer ({error}); "
+                                       f"it was simulated at {state['dt']} s"]
+                logger.warning("%s", self.warnings_step_[0])
+                break
+            if finer is None or state["dt"] is None or finer >= state["dt"] - 1e-12:
+                break
+            logger.info("cycle fit: the answer needs a step of %g s (fitted at %g s): every "
+                        "start again there, and the best %d ends", finer, state["dt"],
+                        POLISHED)
+            state.update(dt=finer, simulator=Simulator(self.string, law, dt=finer))
+            cache.clear()
+            self.step_rounds_.append(finer)
+            best_ends = [end[1] for end in sorted(ends, key=lambda end: end[0])[:POLISHED]]
+            again: Any = [*start_points, *best_ends]
+            if self.progress:
+                from tqdm import tqdm
+
+                again = tqdm(again, desc=f"cycle fit at dt = {finer:g} s", unit="start")
+            ends = [solve(z0) for z0 in again]
+        self.dt_ = state["dt"]
+        start_objective = 0.5 * float(np.sum(residuals(start_points[0]) ** 2))
+        value, z, status = min(ends, key=lambda end: end[0])
         if start_objective <= value:
             # No start improved on the given values (every path failed or went astray):
             # report the given values rather than something worse.
@@ -649,6 +697,14 @@ class CycleFit:
         self._store(free, physical, z, residuals, jacobian, model_of, term_names,
                     statistic_names, curve_names, measured, spread, counts, base_values, law,
                     start)
+        for name, coordinate_value, low, high in zip(free, z, z_lower, z_upper, strict=True):
+            if min(coordinate_value - low, high - coordinate_value) <= 1e-6 * max(1.0,
+                                                                                 high - low):
+                # An active edge: the best value may lie beyond what was searched.
+                self.warnings_.append(
+                    f"{name} ended at the edge of the searched range ({answer[name]:.4g}: a "
+                    f"factor {RANGE:g} from its start {start[name]:.4g}, or its declared "
+                    "bound); the misfit may fall further outside it")
         self.objective_ = value
         self.start_objective_ = start_objective
         self.ipopt_status_ = status
@@ -694,7 +750,7 @@ class CycleFit:
     def _identifiability(self, free: list[str], values: dict[str, float],
                          term_names: list[str], n_stats: int, counts: np.ndarray) -> None:
         jac = self.jacobian_
-        self.warnings_: list[str] = []
+        self.warnings_: list[str] = list(getattr(self, "warnings_step_", []))
         # What carries each parameter: shares of its squared sensitivity; the torque-curve
         # bins are summed into one "torque_curve" entry.
         self.determined_by_ = {}
@@ -767,6 +823,8 @@ class CycleFit:
             "objective": self.objective_,
             "start_objective": self.start_objective_,
             "n_simulations": self.n_simulations_,
+            "dt_s": self.dt_,
+            "step_rounds_s": list(self.step_rounds_),
             "ipopt_status": self.ipopt_status_,
             "starts": list(self.starts_),
             "warnings": list(self.warnings_),

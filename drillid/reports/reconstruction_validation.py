@@ -154,7 +154,8 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
     a robust-speed search on a 3 rad/s grid capped at 60 samples (about two minutes on 2
     cores), labelled.
     ``quick=False``: 2000-s runs, the grid 6:27:1 plus 20.5 rad/s with 500 samples x 2000 s
-    (the paper's), and robust-speed with its defaults (about 15 minutes on 2 idle cores).
+    (the paper's), and robust-speed with its defaults (40 minutes or more on 2 cores: the
+    accuracy check gives this law a 2.5-ms step, eight times the printed law's work).
     """
     started = time.perf_counter()
     string = StringDescription.from_toml(resource_path(FIELD_STRING))
@@ -186,7 +187,7 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
                           batch=20) if quick else
               RobustSpeed(threshold=THRESHOLD, max_samples=max_samples)).fit(sampler)
     free = list(reconstructed.metadata.get("cycle_free", []))
-    durations_first = (_durations_first(printed, string, targets, free, 8)
+    durations_first = (_durations_first(printed, string, targets, free, 4)
                        if free and not quick else None)
     summary = outcome.summary
     if figures is not None:

@@ -69,6 +69,12 @@ def test_cycle_fit_recovers_the_cycles_of_a_twin_from_a_wrong_start(twin_fit, tr
     assert _curve_error(fit.params_) < 0.01
     assert _curve_error(START) > 0.1
     assert set(fit.determined_by_) == {"b2", "b3", "b5"}
+    # The answer was simulated at a step the accuracy check accepts for the answer itself.
+    from drillid.simulate.convergence import resolve_step
+
+    needed, _ = resolve_step("auto", fit.string_, BitRockLaw.named("paper"), fit.params_,
+                             [OMEGA])
+    assert fit.dt_ <= needed and fit.step_rounds_[-1] == fit.dt_
     assert fit.n_simulations_ > 0 and fit.ipopt_status_.startswith(
         ("converged", "Solve_Succeeded", "Solved_To_Acceptable_Level"))
 
