@@ -46,5 +46,9 @@ def test_quick_reconstruction_section_reports_computed_numbers(tmp_path):
     # Every target statistic has a row with the field value, ours, and a verdict.
     for name, value in (("stick_s", "2.82"), ("slip_s", "5.31"), ("gamma", "0.99")):
         assert re.search(rf"\\| {name} \\(.*\\) \\| {value} \\|.*\\| (yes|no) \\|", text), name
-    assert "P(gamma > 0.5) at 20.5 rad/s is" in text
-    assert "Robust speed" in text
+    # The stochastic parts need a checked step; for a law whose check cannot run the section
+    # says so and why instead of printing numbers from an unchecked step.
+    if "**not computed**" in text:
+        assert "fine-step reference runs fail" in text
+    else:
+        assert "P(gamma > 0.5) at 20.5 rad/s is" in text and "Robust speed" in text

@@ -12,6 +12,7 @@ speed of ``robust-speed``. Every number is computed in the call.
 from __future__ import annotations
 
 import logging
+import math
 import tempfile
 import time
 from pathlib import Path
@@ -22,6 +23,7 @@ import numpy as np
 from drillid.data.cycles import CYCLE_STATISTICS, CycleTargets, trace_statistics
 from drillid.design.robust_speed import RobustSpeed
 from drillid.design.sampler import CommonRandomSampler
+from drillid.errors import SimulationError
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.resources import (
@@ -31,6 +33,7 @@ from drillid.resources import (
     PAPER_RECONSTRUCTED,
     resource_path,
 )
+from drillid.simulate.convergence import resolve_step
 from drillid.simulate.runner import Simulator
 from drillid.sweep.executors import LocalExecutor, available_cores
 from drillid.sweep.plan import SweepConfig, omega_grid
@@ -62,8 +65,14 @@ def _cycles(parameters: ModelParameters, string: StringDescription, omega: float
 def _gamma(parameters: ModelParameters, string: StringDescription, omegas: list[float],
            duration: float) -> np.ndarray:
     simulator = Simulator(parameters.apply_to_string(string), parameters.law)
-    return np.array([simulator.run(w, duration, parameters.values).metrics().gamma
-                     for w in omegas])
+    gammas = []
+    for w in omegas:
+        try:
+            gammas.append(simulator.run(w, duration, parameters.values).metrics().gamma)
+        except SimulationError as error:  # NaN in the table, the reason in the log
+            logger.warning("gamma at %g rad/s: %s", w, error)
+            gammas.append(math.nan)
+    return np.array(gammas)
 
 
 def _plots(printed: Any, reconstructed: Any, omegas: list[float], gammas: dict[str, Any],
@@ -91,6 +100,13 @@ def _plots(printed: Any, reconstructed: Any, omegas: list[float], gammas: dict[s
     axes[1].set(xlabel="top speed [rad/s]", ylabel="gamma",
                 title="deterministic severity (paper Fig. 11)")
     axes[1].legend(fontsize=8)
+    if summary is None:
+        axes[2].text(0.5, 0.5, "not computed:\nthe step check cannot run for this law",
+                     ha="center", va="center", transform=axes[2].transAxes)
+        figure.tight_layout()
+        figure.savefig(figures / "validation_reconstructed.png", dpi=110)
+        plt.close(figure)
+        return
     grid = summary["omega"].to_numpy(float)
     axes[2].fill_between(grid, 100 * summary["p_exceed_low"], 100 * summary["p_exceed_high"],
                          alpha=0.3, label="95 % interval")
@@ -175,21 +191,31 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
     fitted_cycles, fitted_run = _cycles(reconstructed, string, FIELD_OMEGA, duration, threshold)
     gammas = {"printed": _gamma(printed, string, deterministic_omegas, duration),
               "reconstructed": _gamma(reconstructed, string, deterministic_omegas, duration)}
-    with tempfile.TemporaryDirectory(prefix="drillid-reconstruction-") as folder:
-        config = SweepConfig.from_parameters(reconstructed,
-                                             reconstructed.apply_to_string(string), omegas,
-                                             samples, duration=run_duration)
-        outcome = run_sweep(config, Path(folder) / "sweep", LocalExecutor(), progress=False,
-                            threshold=THRESHOLD)
-    sampler = CommonRandomSampler(reconstructed, reconstructed.apply_to_string(string),
-                                  duration=run_duration, root_seed=0, executor=LocalExecutor())
-    search = (RobustSpeed(threshold=THRESHOLD, max_samples=max_samples, grid_step=3.0,
-                          batch=20) if quick else
-              RobustSpeed(threshold=THRESHOLD, max_samples=max_samples)).fit(sampler)
+    # The stochastic parts run at the accuracy-chosen step; when the check cannot run for this
+    # law (its fine-step reference runs fail), they are not computed and the text says why.
+    try:
+        resolve_step("auto", reconstructed.apply_to_string(string), reconstructed.law,
+                     reconstructed.values, omegas)
+        step_problem = None
+    except SimulationError as error:
+        step_problem = str(error)
+    summary, search = None, None
+    if step_problem is None:
+        with tempfile.TemporaryDirectory(prefix="drillid-reconstruction-") as folder:
+            config = SweepConfig.from_parameters(reconstructed,
+                                                 reconstructed.apply_to_string(string),
+                                                 omegas, samples, duration=run_duration)
+            summary = run_sweep(config, Path(folder) / "sweep", LocalExecutor(),
+                                progress=False, threshold=THRESHOLD).summary
+        sampler = CommonRandomSampler(reconstructed, reconstructed.apply_to_string(string),
+                                      duration=run_duration, root_seed=0,
+                                      executor=LocalExecutor())
+        search = (RobustSpeed(threshold=THRESHOLD, max_samples=max_samples, grid_step=3.0,
+                              batch=20) if quick else
+                  RobustSpeed(threshold=THRESHOLD, max_samples=max_samples)).fit(sampler)
     free = list(reconstructed.metadata.get("cycle_free", []))
     durations_first = (_durations_first(printed, string, targets, free, 4)
-                       if free and not quick else None)
-    summary = outcome.summary
+                       if free and not quick and step_problem is None else None)
     if figures is not None:
         _plots(printed_run, fitted_run, deterministic_omegas, gammas, summary, figures)
     wall = time.perf_counter() - started
@@ -204,9 +230,6 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
         rows.append(f"| {name} ({CYCLE_STATISTICS[name][1]}) | {statistic.value:.4g} | "
                     f"{statistic.spread:.3g} | {printed_cycles[name]:.4g} | {model:.4g} | "
                     f"{'yes' if inside else 'no'} |")
-    grid = summary["omega"].to_numpy(float)
-    speed_5, note_5 = crossing_speed(grid, summary["p_exceed"].to_numpy(), 0.05)
-    at = summary[np.isclose(grid, PAPER_OMEGA_5PCT)].iloc[0]
     det = gammas["reconstructed"]
     det_speed, det_note = crossing_speed(np.array(deterministic_omegas), det, THRESHOLD)
     trend = "falls" if det[-1] < det[0] else "rises"
@@ -220,11 +243,34 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
                  "|---|---|---|"]
     per_speed += [f"| {w:g} | {a:.3f} | {b:.3f} |" for w, a, b in
                   zip(deterministic_omegas, gammas["printed"], det, strict=True)]
-    stochastic = ["| Omega [rad/s] | n | mean gamma | P(gamma > 0.5) | 95 % interval |",
-                  "|---|---|---|---|---|"]
-    stochastic += [f"| {row['omega']:g} | {int(row['n'])} | {row['gamma_mean']:.3f} | "
-                   f"{100 * row['p_exceed']:.1f} % | {100 * row['p_exceed_low']:.1f}-"
-                   f"{100 * row['p_exceed_high']:.1f} % |" for _, row in summary.iterrows()]
+    if summary is None:
+        stochastic_text = [
+            "Stochastic stability and robust speed: **not computed**. The accuracy check of the "
+            "time step cannot run for this law (its fine-step reference runs fail: "
+            f"{step_problem}), and the sweep's answers need a checked step. The law's "
+            "exponents (b4, b5 near 0.1-0.2) make the torque rise almost vertically off zero "
+            "speed, where the loop's Newton iteration meets its tolerance only to about 1e-9.",
+        ]
+        stochastic = []
+    else:
+        grid = summary["omega"].to_numpy(float)
+        speed_5, note_5 = crossing_speed(grid, summary["p_exceed"].to_numpy(), 0.05)
+        at = summary[np.isclose(grid, PAPER_OMEGA_5PCT)].iloc[0]
+        stochastic_text = [
+            f"Stochastic stability: P(gamma > 0.5) at 20.5 rad/s is "
+            f"{100 * at['p_exceed']:.1f} % (95 % interval {100 * at['p_exceed_low']:.1f}-"
+            f"{100 * at['p_exceed_high']:.1f} %; paper: about 5 %); the speed where it falls "
+            f"to 5 %: {speed_5 if speed_5 is not None else 'none'} ({note_5}).",
+            "",
+            f"Robust speed (`drillid robust-speed --params calibration/paper_reconstructed.toml`,"
+            f" risk 5 %, 95 % confidence, at most {max_samples} samples per speed): "
+            f"{search.message()}",
+        ]
+        stochastic = ["| Omega [rad/s] | n | mean gamma | P(gamma > 0.5) | 95 % interval |",
+                      "|---|---|---|---|---|"]
+        stochastic += [f"| {row['omega']:g} | {int(row['n'])} | {row['gamma_mean']:.3f} | "
+                       f"{100 * row['p_exceed']:.1f} % | {100 * row['p_exceed_low']:.1f}-"
+                       f"{100 * row['p_exceed_high']:.1f} % |" for _, row in summary.iterrows()]
     lines = [
         "## The reconstructed parameter set (issue 12)",
         "",
@@ -252,14 +298,7 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
         f"{deterministic_omegas[-1]:g} rad/s; the speed above which it stays below 0.5: "
         f"{det_speed if det_speed is not None else 'none'} ({det_note}; paper: 16 rad/s).",
         "",
-        f"Stochastic stability: P(gamma > 0.5) at 20.5 rad/s is {100 * at['p_exceed']:.1f} % "
-        f"(95 % interval {100 * at['p_exceed_low']:.1f}-{100 * at['p_exceed_high']:.1f} %; "
-        f"paper: about 5 %); the speed where it falls to 5 %: "
-        f"{speed_5 if speed_5 is not None else 'none'} ({note_5}).",
-        "",
-        f"Robust speed (`drillid robust-speed --params calibration/paper_reconstructed.toml`, "
-        f"risk 5 %, 95 % confidence, at most {max_samples} samples per speed): "
-        f"{search.message()}",
+        *stochastic_text,
         "",
         *_why(fitted_cycles, durations_first, targets),
         "",

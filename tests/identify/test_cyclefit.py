@@ -15,7 +15,7 @@ import pytest
 
 from drillid.bench.cycles import STICKING_TRUTH
 from drillid.bench.reference import law_curve_error
-from drillid.data.cycles import CycleTargets
+from drillid.data.cycles import CycleStatistic, CycleTargets, trace_statistics
 from drillid.errors import ConfigError, DataError
 from drillid.identify.calibration import calibrate_cycles
 from drillid.identify.cyclefit import CycleFit, TorqueCurve, damping_mode
@@ -144,3 +144,23 @@ def test_a_record_without_stick_has_no_cycles_to_fit(string):
                           "torque_on_bit_Nm": result.torque_on_bit})
     with pytest.raises(DataError, match="complete stick-slip cycle"):
         CycleTargets.from_record(frame, OMEGA)
+
+
+def test_damping_of_the_first_mode_is_recovered_without_stick(string):
+    """zeta1 alone, on the printed law (no stick: cycles run peak to peak): the truth 0.02 from
+    the string file's 0.005, four times too small."""
+    law = BitRockLaw.named("paper")
+    truth = string.with_options(damping_ratios=(0.02, 0.03, 0.03))
+    result = Simulator(truth, law).run(OMEGA, 400.0)
+    keep = result.time >= 150.0
+    measured = trace_statistics(result.time[keep], result.bit_speed[keep],
+                                result.torque_on_bit[keep], OMEGA, 0.1)
+    targets = CycleTargets(
+        {name: CycleStatistic(measured[name], 0.01 * abs(measured[name]), 10)
+         for name in ("period_s", "gamma", "torque_slip_top_Nm")}, OMEGA, "no-stick twin",
+        threshold_rad_s=0.1)
+    assert string.damping_ratio(0) == 0.005
+    fit = CycleFit(string, law, free=("zeta1",), starts=1).fit(targets)
+    assert fit.values_["zeta1"] == pytest.approx(0.02, abs=0.002)
+    assert fit.string_.damping_ratio(0) == pytest.approx(fit.values_["zeta1"])
+    assert fit.start_["zeta1"] == 0.005
