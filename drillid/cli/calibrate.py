@@ -187,12 +187,9 @@ def _calibrate_cycles(data: Path | None, targets_path: Path | None, free_text: s
         raise ConfigError("--level cycles simulates the string the record was measured on: "
                           "give its file with --string (e.g. calibration/field_string.toml, "
                           "the paper's field string)")
-    if data is None:
-        law_level = [name for name, default in (("fixed", None), ("effects", ()))
-                     if law_options[name] not in (default,)]
-        if law_level:
-            raise ConfigError("without DATA there is no law-level fit: leave out --fix and "
-                              "--effects, or give the record")
+    if data is None and (law_options["fixed"] is not None or law_options["effects"]):
+        raise ConfigError("without DATA there is no law-level fit: leave out --fix and "
+                          "--effects, or give the record")
     result = calibrate_cycles(
         data, string=string_path, targets=targets_path, start=start_path,
         free=_parse_free(free_text), omega=omega, duration=duration, progress=True,

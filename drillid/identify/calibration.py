@@ -384,6 +384,8 @@ def calibrate_cycles(
     DataError
         When the record has too few complete cycles (the message says what to do).
     """
+    import pandas as pd
+
     from drillid import __version__
     from drillid.data.cycles import CycleTargets
     from drillid.data.preprocess import segment_cycles, segment_phases
@@ -414,8 +416,6 @@ def calibrate_cycles(
             omega = float(np.nanmean(frame["top_speed_rad_s"].to_numpy(dtype=float)))
         # The cycles and the torque curve of the record as the law fit prepared it (its
         # smoothed speed and its stick threshold), so both terms see the same samples.
-        import pandas as pd
-
         prepared_frame = pd.DataFrame({"time_s": prepared.time,
                                        "bit_speed_rad_s": prepared.speed,
                                        "torque_on_bit_Nm": prepared.torque})
