@@ -90,6 +90,10 @@ def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
 @click.option("--cycle-starts", "cycle_starts", type=click.IntRange(min=1), default=6,
               show_default=True, help="Starts of the cycle level (the given values and others "
                                       "within a factor of 3).")
+@click.option("--search-range", "search_range", type=click.FloatRange(min=1.0, min_open=True),
+              default=10.0, show_default=True,
+              help="Largest factor a fitted value may move by from its start (--level cycles); "
+                   "widen it when the fit warns that a value ended at the edge.")
 @click.option("--duration", type=click.FloatRange(min=50.0), default=400.0, show_default=True,
               help="Simulated seconds per evaluation of the cycle level (the first 150 s are "
                    "the start-up transient).")
@@ -121,7 +125,7 @@ def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
 @reports_errors
 def calibrate(data: Path | None, level: str, targets_path: Path | None, free_text: str | None,
               start_path: Path | None, omega: float | None, record_smoothing: float,
-              cycle_starts: int, duration: float,
+              cycle_starts: int, search_range: float, duration: float,
               columns: str | None, law_name: str, effects: str,
               effect_files: tuple[Path, ...], string_path: Path | None,
               window: tuple[float, float] | None, resample_hz: float | None,
@@ -142,7 +146,8 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
     )
     if level == "cycles":
         _calibrate_cycles(data, targets_path, free_text, start_path, omega, record_smoothing,
-                          cycle_starts, duration, string_path, out, json_path, law_options)
+                          cycle_starts, search_range, duration, string_path, out, json_path,
+                          law_options)
         return
     for option, value in (("--targets", targets_path), ("--free", free_text),
                           ("--start", start_path), ("--omega", omega)):
@@ -177,7 +182,8 @@ def _command_line() -> str:
 
 def _calibrate_cycles(data: Path | None, targets_path: Path | None, free_text: str | None,
                       start_path: Path | None, omega: float | None, record_smoothing: float,
-                      cycle_starts: int, duration: float, string_path: Path | None, out: Path,
+                      cycle_starts: int, search_range: float, duration: float,
+                      string_path: Path | None, out: Path,
                       json_path: Path | None,
                       law_options: dict[str, Any]) -> None:
     """``--level cycles``: the cycle-level fit, its table, its files."""
@@ -194,7 +200,7 @@ def _calibrate_cycles(data: Path | None, targets_path: Path | None, free_text: s
         data, string=string_path, targets=targets_path, start=start_path,
         free=_parse_free(free_text), omega=omega, duration=duration, progress=True,
         record_smoothing_s=record_smoothing, cycle_starts=cycle_starts,
-        command=_command_line(),
+        search_range=search_range, command=_command_line(),
         **(law_options if data is not None else {}))
     result["parameters"].write(out)
     if json_path is not None:

@@ -333,6 +333,7 @@ def calibrate_cycles(
     steady_from: float = 150.0,
     progress: bool = False,
     record_smoothing_s: float = 0.0,
+    search_range: float = 10.0,
     start_values: dict[str, float] | None = None,
     command: str | None = None,
     **law_options: Any,
@@ -360,7 +361,7 @@ def calibrate_cycles(
         Names fitted (default :data:`~drillid.identify.cyclefit.DEFAULT_FREE`).
     omega
         Top speed [rad/s] of a record without a ``top_speed_rad_s`` column.
-    cycle_starts, duration, steady_from, progress
+    cycle_starts, duration, steady_from, progress, search_range
         Passed to :class:`~drillid.identify.cyclefit.CycleFit` (``starts`` is the cycle fit's
         ``cycle_starts``; a ``starts`` among ``law_options`` is the law-level fit's).
     record_smoothing_s
@@ -446,7 +447,7 @@ def calibrate_cycles(
     cycle_fit = CycleFit(string_description, law, values, free=free or DEFAULT_FREE,
                          duration=duration, steady_from=steady_from, starts=cycle_starts,
                          progress=progress, smoothing_s=record_smoothing_s,
-                         ).fit(cycle_targets, curve)
+                         search_range=search_range).fit(cycle_targets, curve)
     summary = cycle_fit.summary()
     source_name = Path(data).name if data is not None else Path(targets).name
     description = (f"drillid calibrate --level cycles on {source_name} ({law.label}; fitted "

@@ -74,7 +74,7 @@ CORRELATED = 0.95
 SHARE_NAMED = 0.1
 #: Starts other than the given values lie within this factor of them (see CycleFit.fit).
 SPREAD = 3.0
-#: Largest factor a fitted value may move by from its start (see CycleFit.fit).
+#: Default largest factor a fitted value may move by from its start (CycleFit's search_range).
 RANGE = 10.0
 #: Times the step may be refined at the answer, and how many of the best ends are run again
 #: (besides every start) at the finer step.
@@ -363,6 +363,11 @@ class CycleFit:
         says; 0: none). The simulated speed and torque get the same before their cycles are
         measured: the torque falls steeply as the bit approaches stick, and a 0.1 s average
         moves the torque read there by 6 % (``tests/data/test_cycles.py``).
+    search_range
+        Largest factor a fitted value may move by from its start (log coordinates), or the
+        multiple of its size it may move by (a value whose bounds include zero), inside its
+        declared bounds: far outside, the string's regime changes and the statistics stop
+        saying anything about the law. Widen it when a value ends at the edge.
 
     Attributes
     ----------
@@ -419,6 +424,7 @@ class CycleFit:
         seed: int = 0,
         progress: bool = False,
         smoothing_s: float = 0.0,
+        search_range: float = RANGE,
     ) -> None:
         self.string = string
         self.law = law
@@ -434,6 +440,7 @@ class CycleFit:
         self.seed = seed
         self.progress = progress
         self.smoothing_s = smoothing_s
+        self.search_range = search_range
 
     # ------------------------------------------------------------------ set-up
     def _law(self) -> BitRockLaw:
@@ -471,6 +478,8 @@ class CycleFit:
             raise ConfigError(f"smoothing_s must be >= 0 s, got {self.smoothing_s}")
         if self.starts < 1 or self.max_iter < 1:
             raise ConfigError("starts and max_iter must be >= 1")
+        if not (math.isfinite(self.search_range) and self.search_range > 1.0):
+            raise ConfigError(f"search_range must be a factor above 1, got {self.search_range}")
         return free, bounds
 
     def guess(self) -> dict[str, float]:
@@ -510,14 +519,14 @@ class CycleFit:
                 return math.log(max(value, 1e-300) / start[name])
             return (value - start[name]) / scale[name]
 
-        # Each value may move by a factor of RANGE (log coordinates) or by RANGE times its
-        # size, inside its declared bounds: far outside, the string's regime changes (no stick,
-        # no oscillation) and the statistics stop saying anything about the law.
+        # Each value may move by a factor of search_range (log coordinates) or by that many
+        # times its size, inside its declared bounds (see the parameter's description).
+        reach = float(self.search_range)
         z_lower = np.array([max(coordinate(n, bounds[n][0]) if not logarithmic[n] or
-                                bounds[n][0] > 0 else -math.inf, -math.log(RANGE)
-                                if logarithmic[n] else -RANGE) for n in free])
-        z_upper = np.array([min(coordinate(n, bounds[n][1]), math.log(RANGE)
-                                if logarithmic[n] else RANGE) for n in free])
+                                bounds[n][0] > 0 else -math.inf, -math.log(reach)
+                                if logarithmic[n] else -reach) for n in free])
+        z_upper = np.array([min(coordinate(n, bounds[n][1]), math.log(reach)
+                                if logarithmic[n] else reach) for n in free])
         statistic_names = [n for n in CYCLE_STATISTICS if n in targets.statistics]
         measured = np.array([targets.statistics[n].value for n in statistic_names])
         spread = np.array([targets.statistics[n].spread for n in statistic_names])
@@ -703,8 +712,9 @@ class CycleFit:
                 # An active edge: the best value may lie beyond what was searched.
                 self.warnings_.append(
                     f"{name} ended at the edge of the searched range ({answer[name]:.4g}: a "
-                    f"factor {RANGE:g} from its start {start[name]:.4g}, or its declared "
-                    "bound); the misfit may fall further outside it")
+                    f"factor {self.search_range:g} from its start {start[name]:.4g}, or its "
+                    "declared bound); the misfit may fall further outside it: widen the "
+                    "range (--search-range) unless that is the declared bound")
         self.objective_ = value
         self.start_objective_ = start_objective
         self.ipopt_status_ = status

@@ -47,7 +47,7 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-from drillid.errors import ConfigError
+from drillid.errors import ConfigError, SimulationError
 from drillid.model.law import BitRockLaw
 from drillid.model.string import StringDescription
 from drillid.serialize import write_json
@@ -87,7 +87,11 @@ CHECK_VERSION = 1
 
 @dataclass(frozen=True)
 class StepTrial:
-    """One checked (speed, step): the response and its error against the reference."""
+    """One checked (speed, step): the response and its error against the reference.
+
+    A step whose run failed (blew up, or its torque equation did not converge) has gamma NaN,
+    no period, an infinite gamma error and ``ok`` False.
+    """
 
     omega: float
     dt_s: float
@@ -148,8 +152,9 @@ class StepChoice:
 
     def describe(self) -> str:
         """One line for logs and command output."""
-        worst = max((abs(t.gamma_error) for t in self.trials
-                     if t.dt_s == self.dt_s), default=float("nan"))
+        # A trial whose run failed has no error (inf, or null read back from the cache).
+        worst = max((math.inf if t.gamma_error is None else abs(t.gamma_error)
+                     for t in self.trials if t.dt_s == self.dt_s), default=float("nan"))
         state = "within" if self.converged else "NOT within"
         return (f"dt = {self.dt_s * 1e3:g} ms chosen by accuracy ({state} "
                 f"{100 * self.tolerance:g} % of the dt = {self.reference_dt_s * 1e3:.3g} ms "
@@ -290,7 +295,17 @@ def choose_step(
             dt = bound / 2 ** k
             passed = True
             for omega in speeds:
-                gamma, period = response(dt, omega)
+                try:
+                    gamma, period = response(dt, omega)
+                except SimulationError as error:
+                    # A step too coarse for the law can fail outright (the run blows up, or
+                    # its implicit torque equation stops converging): the step fails the
+                    # check and a finer one is tried. Only the reference must run.
+                    logger.info("step check: dt = %g ms failed at %g rad/s (%s)", dt * 1e3,
+                                omega, error)
+                    trials.append(StepTrial(omega, dt, math.nan, None, math.inf, None, False))
+                    passed = False
+                    break
                 g_error, p_error = _errors(gamma, period, *references[omega])
                 ok = abs(g_error) <= tolerance and (p_error is None
                                                     or abs(p_error) <= tolerance)

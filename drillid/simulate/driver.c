@@ -16,6 +16,12 @@
  * against 2.4-2.7 without the acceptance, 2.6-3.0 from a linear extrapolation and 3.2-4.5 from
  * the previous torque.
  *
+ * A law whose torque jumps off zero speed (w^b4 with a small b4, as the reconstructed set
+ * calibration/paper_reconstructed.toml) makes R jump where the bit sticks: no T meets |R| <= tol
+ * there, and the root is accepted once bracketed to the tolerance in T, found by probing just
+ * either side of the torque of zero speed (see solve_torque). On that law: 3.1 evaluations per
+ * step at 5 ms, 17 at most (55-64 by bisection alone).
+ *
  * A non-finite residual (the law evaluated to inf or NaN where no bracket is left to bisect)
  * stops the run at that step with DRILLID_NONFINITE_LAW: it is a property of the law and its
  * parameters, not a convergence failure, and no later step could be trusted.
@@ -108,7 +114,9 @@ static void interpolate(double t, long n_rows, double t0, double dt_in, int n_co
 }
 
 /* Solve R(T) = 0 for the applied bit torque. Returns the number of residual evaluations (-1 if
- * a kernel failed); *converged tells whether |R| <= tol was reached. *torque and *residual_out
+ * a kernel failed); *converged tells whether the root was found: |R| <= tol, or the Newton
+ * correction below the tolerance in T (1), or the root bracketed to the tolerance at a jump
+ * of R, where the bit sticks and the law has no value (2). *torque and *residual_out
  * receive the last iterate and its residual (non-finite if the law gave up there), w, a, tob
  * the kinematics and torque on bit at it. */
 static int solve_torque(double *torque, double w_star, double a_star, const double *z,
@@ -132,8 +140,14 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
     res[3] = a;
     res[4] = tob;
     *converged = 0;
-    /* Safeguarded Newton (as rtsafe): bisect whenever the Newton step leaves the bracket or
-     * does not at least halve the step before last, so kinks (w = 0) cannot make it cycle. */
+    /* Safeguarded Newton (as rtsafe): inside a two-sided bracket, bisect whenever the Newton
+     * step leaves it or does not at least halve the step before last, so kinks (w = 0) cannot
+     * make it cycle. While the root is bracketed on one side only, every iterate lies on the
+     * same side of it and cycling is impossible: the Newton step is kept however long (it
+     * either converges monotonically or overshoots, which closes the bracket). Replacing it by
+     * a unit-slope step there crawled where dR/dT is far below one (a law falling steeply
+     * with speed: dR/dT = 0.12 at 20 ms for calibration/paper_reconstructed.toml, 80
+     * evaluations without converging). */
     double step = INFINITY, step_before = INFINITY;
     while (evaluations < max_iter) {
         if (drillid_residual(arg, res, work->iw, work->w, 0)) return -1;
@@ -145,16 +159,64 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
         if (isfinite(r)) {
             if (r > 0.0) hi = t; else lo = t;
         }
+        if (hi - lo <= rtol * (1.0 + fabs(t))) {
+            /* The root is bracketed to the tolerance, in N m of torque, although |R| is not
+             * below it: R jumps there. It does where the law's torque jumps at zero speed
+             * (w^b4 with a small b4 is a step): the bit sticks, the torque is the one the
+             * string transmits, and the law's value at either end is not it. The middle of
+             * the bracket is the root; the kinematics are linear in T. */
+            next = 0.5 * (lo + hi);
+            *w += consts[0] * (next - t);
+            *a += consts[1] * (next - t);
+            t = next;
+            *tob = -t;
+            r = 0.0;
+            *converged = 2; /* at a jump of R: the bit sticks */
+            break;
+        }
         next = (isfinite(r) && isfinite(slope) && slope > 0.0) ? t - r / slope : NAN;
+        if (fabs(next - t) <= rtol * (1.0 + fabs(t))) {
+            /* The Newton correction is below the tolerance in N m of torque although |R| is
+             * not: R is so steep here (a law rising almost vertically off zero speed) that
+             * one unit in the last place of T moves it by more than the tolerance. Accept
+             * the corrected torque, moving the kinematics to it to first order (as below). */
+            *w += consts[0] * (next - t);
+            *a += consts[1] * (next - t);
+            *tob += (slope - 1.0) * (next - t);
+            t = next;
+            r = 0.0;
+            *converged = 1;
+            break;
+        }
         step_before = step;
         newton = 1;
-        if (!(next > lo && next < hi) || fabs(next - t) > 0.5 * fabs(step_before)) {
+        if (!(next > lo && next < hi)
+            || (isfinite(lo) && isfinite(hi) && fabs(next - t) > 0.5 * fabs(step_before))) {
             newton = 0;
             if (isfinite(lo) && isfinite(hi)) {
-                next = 0.5 * (lo + hi);
+                /* Where the bracket holds the torque of zero speed, probe just below and just
+                 * above it before bisecting: if R jumps there (stick), two evaluations close
+                 * the bracket, where bisection takes some fifty. */
+                double stick = consts[0] != 0.0 ? t - *w / consts[0] : NAN;
+                double probe = 0.25 * rtol * (1.0 + fabs(stick));
+                double near = fmin(fabs(lo - stick), fabs(hi - stick));
+                double far = fmax(fabs(lo - stick), fabs(hi - stick));
+                if (stick - probe > lo && stick + probe < hi) {
+                    next = stick - probe;
+                } else if (stick > lo && stick + probe < hi) {
+                    next = stick + probe;
+                } else if (!(stick > lo && stick < hi) && near > 0.0 && far > 4.0 * near) {
+                    /* A bracket on one side of zero speed, much closer to it at one end: the
+                     * law changes on the scale of the distance from zero speed (w^b4), so
+                     * bisect that distance geometrically (some five evaluations where
+                     * halving it takes fifteen). */
+                    next = stick + copysign(sqrt(near * far), lo - stick);
+                } else {
+                    next = 0.5 * (lo + hi);
+                }
             } else if (isfinite(r)) {
-                /* Unbounded side: the slope is at least about one, so a unit-slope step
-                 * cannot overshoot the root by more than the residual itself. */
+                /* No usable Newton step (a non-positive or non-finite slope) and an
+                 * unbounded side: a unit-slope step, the slope of R without the law. */
                 next = t - r;
             } else {
                 break; /* non-finite residual and no finite bracket: nothing left to try */
@@ -210,7 +272,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     double z_prev[DRILLID_MAX_ARGS * 8], z_next[DRILLID_MAX_ARGS * 8];
     double *xhat, *xnext;
     double torque = torque0, torque_before, torque_before2, w_star = 0.0, a_star = 0.0, residual = 0.0;
-    double w = 0.0, a = 0.0, tob = 0.0;
+    double w = 0.0, a = 0.0, tob = 0.0, tob_before;
     double prev_row[OUT_COLUMNS], row[OUT_COLUMNS];
     long n, j = 0, nx;
     int status = DRILLID_OK, converged, evaluations, k;
@@ -255,6 +317,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
             goto done;
         }
     }
+    tob_before = tob;
     torque_before = torque; /* no history yet: the first step starts from the torque itself */
     torque_before2 = torque;
     prev_row[OUT_TIME] = t0;
@@ -318,7 +381,16 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
         row[OUT_TIME] = t;
         row[OUT_SPEED] = w;
         row[OUT_ACCELERATION] = a;
-        row[OUT_TORQUE] = tob;
+        /* While the bit sticks at a jump of the law, zero speed at every step is a constraint,
+         * and under the first-order hold of the torque its nodal values carry an undamped
+         * alternation about the reaction torque (+-470 N m on the reconstructed law at 5 ms,
+         * set by the mismatch at stick entry). It does not move the string, whose forcing
+         * over a step is the mean of its two nodal torques; that mean is what is recorded
+         * there (the law has no value at the jump). Elsewhere the record is the law's value
+         * at the node, so a root just off zero speed on a near-vertical law still shows the
+         * alternation for that step. */
+        row[OUT_TORQUE] = converged == 2 ? 0.5 * (tob + tob_before) : tob;
+        tob_before = tob;
         row[OUT_ETA] = z_next[1];
         row[OUT_OMEGA] = z_next[2];
         while (j < n_out && out_t0 + j * out_dt <= t + 1e-9 * dt) {

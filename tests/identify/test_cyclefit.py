@@ -146,21 +146,38 @@ def test_a_record_without_stick_has_no_cycles_to_fit(string):
         CycleTargets.from_record(frame, OMEGA)
 
 
-def test_damping_of_the_first_mode_is_recovered_without_stick(string):
-    """zeta1 alone, on the printed law (no stick: cycles run peak to peak): the truth 0.02 from
-    the string file's 0.005, four times too small."""
-    law = BitRockLaw.named("paper")
+@pytest.fixture(scope="module")
+def damped_targets(string) -> CycleTargets:
+    """Cycles of the printed law (no stick: they run peak to peak) on the string with the first
+    mode's damping ratio 0.02, four times the string file's 0.005."""
     truth = string.with_options(damping_ratios=(0.02, 0.03, 0.03))
-    result = Simulator(truth, law).run(OMEGA, 400.0)
+    result = Simulator(truth, BitRockLaw.named("paper")).run(OMEGA, 400.0)
     keep = result.time >= 150.0
     measured = trace_statistics(result.time[keep], result.bit_speed[keep],
                                 result.torque_on_bit[keep], OMEGA, 0.1)
-    targets = CycleTargets(
+    return CycleTargets(
         {name: CycleStatistic(measured[name], 0.01 * abs(measured[name]), 10)
          for name in ("period_s", "gamma", "torque_slip_top_Nm")}, OMEGA, "no-stick twin",
         threshold_rad_s=0.1)
+
+
+def test_damping_of_the_first_mode_is_recovered_without_stick(string, damped_targets):
+    """zeta1 alone: the truth 0.02 from the string file's 0.005."""
+    law = BitRockLaw.named("paper")
+    targets = damped_targets
     assert string.damping_ratio(0) == 0.005
     fit = CycleFit(string, law, free=("zeta1",), starts=1).fit(targets)
     assert fit.values_["zeta1"] == pytest.approx(0.02, abs=0.002)
     assert fit.string_.damping_ratio(0) == pytest.approx(fit.values_["zeta1"])
     assert fit.start_["zeta1"] == 0.005
+
+
+def test_a_value_stopped_by_the_search_range_is_named_with_the_fix(string, damped_targets):
+    """With a search range of a factor 2 the truth (4 times the start) is out of reach: zeta1
+    ends at 0.01 and the warning says how to widen the range."""
+    fit = CycleFit(string, free=("zeta1",), starts=1, search_range=2.0).fit(damped_targets)
+    assert fit.values_["zeta1"] == pytest.approx(0.01, rel=1e-3)
+    assert any("edge of the searched range" in w and "--search-range" in w
+               for w in fit.warnings_)
+    with pytest.raises(ConfigError, match="search_range must be a factor above 1"):
+        CycleFit(string, free=("zeta1",), search_range=1.0).fit(damped_targets)

@@ -43,8 +43,11 @@ def interpolate(t: float, inputs: np.ndarray, input_dt: float) -> np.ndarray:
 
 def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, z: np.ndarray,
                  params: np.ndarray, constants: np.ndarray, rtol: float, max_iter: int
-                 ) -> tuple[float, float, float, float, float, int, bool]:
-    """``solve_torque`` of driver.c: (torque, residual, w, a, tob, evaluations, converged)."""
+                 ) -> tuple[float, float, float, float, float, int, int]:
+    """``solve_torque`` of driver.c: (torque, residual, w, a, tob, evaluations, converged).
+
+    ``converged`` is 0, 1, or 2 when the root was bracketed at a jump of R (stick).
+    """
     t, r, slope = torque, 0.0, 0.0
     w = a = tob = 0.0
     lo, hi = -math.inf, math.inf
@@ -63,14 +66,38 @@ def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, 
                 hi = t
             else:
                 lo = t
+        if hi - lo <= rtol * (1.0 + abs(t)):
+            new = 0.5 * (lo + hi)
+            w += constants[0] * (new - t)
+            a += constants[1] * (new - t)
+            t, tob, r, converged = new, -new, 0.0, 2  # at a jump of R: stick
+            break
         ok = math.isfinite(r) and math.isfinite(slope) and slope > 0.0
         new = t - r / slope if ok else math.nan
+        if abs(new - t) <= rtol * (1.0 + abs(t)):
+            w += constants[0] * (new - t)
+            a += constants[1] * (new - t)
+            tob += (slope - 1.0) * (new - t)
+            t, r, converged = new, 0.0, 1
+            break
         step_before = step
         newton = True
-        if not (lo < new < hi) or abs(new - t) > 0.5 * abs(step_before):
+        if not (lo < new < hi) or (math.isfinite(lo) and math.isfinite(hi)
+                                   and abs(new - t) > 0.5 * abs(step_before)):
             newton = False
             if math.isfinite(lo) and math.isfinite(hi):
-                new = 0.5 * (lo + hi)
+                stick = t - w / constants[0] if constants[0] != 0.0 else math.nan
+                probe = 0.25 * rtol * (1.0 + abs(stick))
+                near = min(abs(lo - stick), abs(hi - stick))
+                far = max(abs(lo - stick), abs(hi - stick))
+                if stick - probe > lo and stick + probe < hi:
+                    new = stick - probe
+                elif stick > lo and stick + probe < hi:
+                    new = stick + probe
+                elif not (lo < stick < hi) and near > 0.0 and far > 4.0 * near:
+                    new = stick + math.copysign(math.sqrt(near * far), lo - stick)
+                else:
+                    new = 0.5 * (lo + hi)
             elif math.isfinite(r):
                 new = t - r
             else:
@@ -116,6 +143,7 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
         out[j, 0] = j * plan.output_dt
         j += 1
     status = STATUS_OK
+    tob_before = tob
     for n in range(1, plan.steps + 1):
         t = n * plan.dt
         z_next = interpolate(t, plan.inputs, plan.input_dt)
@@ -137,7 +165,9 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
         if not math.isfinite(w) or abs(w) > plan.speed_limit or not math.isfinite(torque):
             status, raw[4] = STATUS_BLOWUP, n
             break
-        row = np.array([t, w, a, tob, z_next[1], z_next[2]])
+        recorded = 0.5 * (tob + tob_before) if converged == 2 else tob
+        tob_before = tob
+        row = np.array([t, w, a, recorded, z_next[1], z_next[2]])
         while j < plan.output_rows and j * plan.output_dt <= t + 1e-9 * plan.dt:
             fraction = (j * plan.output_dt - previous[0]) / plan.dt
             out[j] = previous + fraction * (row - previous)

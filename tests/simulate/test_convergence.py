@@ -8,10 +8,11 @@ check's own reference.
 from __future__ import annotations
 
 import json
+import math
 
 import pytest
 
-from drillid.errors import ConfigError
+from drillid.errors import ConfigError, SimulationError
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
@@ -127,3 +128,25 @@ def test_check_speeds_are_the_ends_and_the_middle():
     assert check_speeds([12.6]) == [12.6]
     with pytest.raises(ConfigError):
         check_speeds([])
+
+
+def test_a_trial_step_whose_run_fails_fails_the_check(model, cache, monkeypatch):
+    """A coarse step the law cannot run at is a failed trial: a finer step is chosen, and the
+    failure is in the evidence (not an error of the whole check)."""
+    string, law, values = model
+    real_run = Simulator.run
+
+    def fails_when_coarse(self, *args, **kwargs):
+        if self.dt > 0.015:
+            raise SimulationError("the implicit bit-torque equation did not converge (test)")
+        return real_run(self, *args, **kwargs)
+
+    monkeypatch.setattr(Simulator, "run", fails_when_coarse)
+    choice = choose_step(string, law, values, (12.6,), duration=100.0)
+    assert choice.converged and choice.dt_s == pytest.approx(0.01)
+    failed = [trial for trial in choice.trials if trial.dt_s == pytest.approx(0.02)]
+    assert len(failed) == 1 and not failed[0].ok and math.isnan(failed[0].gamma)
+    assert "10 ms chosen" in choice.describe()
+    # The cached answer, with the failed trial's NaN written as null, reads back.
+    again = choose_step(string, law, values, (12.6,), duration=100.0)
+    assert again.cached and again.dt_s == choice.dt_s and "10 ms" in again.describe()

@@ -17,9 +17,10 @@ import pytest
 from drillid.errors import CompileError, IntegratorBlowUpError
 from drillid.model.effects.base import Effect, parameter
 from drillid.model.law import BitRockLaw
+from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.parameters import ParameterSet
-from drillid.resources import FIELD_STRING, resource_path
+from drillid.resources import FIELD_STRING, PAPER_RECONSTRUCTED, resource_path
 from drillid.simulate.runner import Simulator
 from tests.simulate import reference_loop
 
@@ -116,3 +117,56 @@ def test_without_a_compiler_the_error_names_the_fix(string, monkeypatch):
     with pytest.raises(CompileError, match="no C compiler found") as caught:
         Simulator(string, BitRockLaw.named("paper")).run(12.6, 2.0)
     assert "install" in str(caught.value).lower() and "CC" in str(caught.value)
+
+
+@pytest.fixture(scope="module")
+def jump_law():
+    """The reconstructed law: b4 = 0.08 makes its torque jump off zero speed (w^0.08 is 0.11 at
+    1e-12 rad/s), so the bit sticks at a discontinuity of the residual, not on a steep slope."""
+    parameters = ModelParameters.read(resource_path(PAPER_RECONSTRUCTED))
+    assert parameters.values["b4"] < 0.1
+    return parameters.law, parameters.values
+
+
+def test_a_law_that_jumps_at_zero_speed_converges_in_few_evaluations(string, jump_law):
+    """At 20 ms this run stopped with "did not converge within max_iter = 80" (a unit-slope
+    crawl where dR/dT = 0.12), and steps of stick took some 55 bisections (64 at most)."""
+    law, values = jump_law
+    result = Simulator(string, law, dt=0.02).run(12.6, 600.0, values)
+    assert result.stats["failed_steps"] == 0
+    assert result.metrics().speed_min < 1e-9  # the bit sticks at the jump
+    assert result.stats["max_evaluations_in_step"] <= 25
+    assert result.stats["evaluations_per_step"] <= 4.0
+
+
+def test_the_torque_while_stuck_at_a_jump_is_the_smooth_reaction(string, jump_law):
+    """While stuck, the bit's torque is the string's reaction, which changes on the scale of
+    the string's modes: from one 5-ms step to the next by far less than the law's jump at zero
+    speed (some 3700 N m). The law's own value at w = 0 (zero) or the alternation of the
+    nodal torques (+-470 N m) would show as jumps of that size."""
+    law, values = jump_law
+    simulator = Simulator(string, law, dt=0.005)
+    simulator.output_dt = simulator.dt  # one row per step
+    result = simulator.run(12.6, 120.0, values)
+    steady = result.time > 40.0
+    stuck = steady & (np.abs(result.bit_speed) < 1e-12)
+    # Samples inside stick phases (both neighbours stuck), the phase edges excluded.
+    inner = stuck[1:-1] & stuck[:-2] & stuck[2:]
+    assert inner.sum() > 100
+    torque = result.torque_on_bit
+    changes = np.abs(np.diff(torque))
+    inside = inner & np.r_[inner[1:], False]
+    assert changes[1:-1][inside[:-1]].max() < 300.0
+    assert torque[1:-1][inner].min() > 1000.0  # a reaction holding the bit, never the law's 0
+
+
+def test_a_run_stuck_at_a_jump_agrees_step_for_step(string, jump_law, monkeypatch):
+    """The stick probes, the geometric bisection and the recorded mean torque of driver.c
+    against the transcription."""
+    law, values = jump_law
+    simulator = Simulator(string, law, dt=0.01)
+    compiled, transcribed = both(simulator, lambda s: s.run(12.6, 12.0, values), monkeypatch)
+    assert np.abs(compiled.bit_speed).min() < 1e-12
+    np.testing.assert_allclose(compiled.data, transcribed.data, rtol=1e-9, atol=1e-6)
+    for key in ("residual_evaluations", "max_evaluations_in_step", "failed_steps", "steps"):
+        assert compiled.stats[key] == transcribed.stats[key], key
