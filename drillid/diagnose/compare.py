@@ -201,27 +201,6 @@ UNSCORED = ("min_speed_rad_s",)
 TORQUE_STATISTICS = ("torque_stick_onset_Nm", "torque_slip_top_Nm")
 
 
-class _RecordingSimulator:
-    """A simulator that keeps the result of its last run (:func:`simulate_record` returns the
-    bit speed only; the torque statistics need the simulated torque on bit too)."""
-
-    def __init__(self, simulator: Any) -> None:
-        self._simulator = simulator
-        self.result: Any = None
-
-    def run(self, *args: Any, **kwargs: Any) -> Any:
-        self.result = self._simulator.run(*args, **kwargs)
-        return self.result
-
-
-def _record_grid_torque(result: Any, time: np.ndarray, warmup_s: float) -> np.ndarray:
-    """The simulated torque on bit on the record's time grid (``simulate_record``'s warm-up:
-    a whole number of record steps before the record's first sample)."""
-    dt = float(np.median(np.diff(time)))
-    warm = int(round(warmup_s / dt))
-    return np.interp(time - time[0] + warm * dt, result.time, result.torque_on_bit)
-
-
 def _measured_torques(frame: pd.DataFrame, omega: float, threshold: float) -> dict[str, float]:
     """The record's torque statistics per complete cycle (NaN without the torque column or
     with fewer than two complete cycles)."""
@@ -309,18 +288,13 @@ def dynamic_comparison(
     dt = float(np.median(np.diff(time)))
     rate = 1.0 / dt
     speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
-    if simulator is None:  # simulate_record's own default, made here to keep its torque
-        from drillid.simulate.runner import Simulator
-
-        simulator = Simulator(string, law, output_dt=dt)
-    recording = _RecordingSimulator(simulator)
     run = simulate_record(data, law, values, string,
                           ["top_drive"] if drive == "measured" else [], warmup_s=warmup_s,
-                          simulator=recording)
+                          simulator=simulator)
     omega = run.omega
     sim_time = run.time - time[0]
     sim_speed = run.bit_speed
-    sim_torque = _record_grid_torque(recording.result, time, warmup_s)
+    sim_torque = run.torque_on_bit
     # The measured speed carries sensor noise around zero in stick: the stick threshold is the
     # record's own (five noise levels), for both series so they are judged alike.
     threshold = max(float(stick_threshold(speed)), 0.05)

@@ -94,6 +94,8 @@ class RecordSimulation:
         The record's time grid [s] (its own origin).
     bit_speed
         Simulated bit speed on that grid [rad/s].
+    torque_on_bit
+        Simulated torque on bit on that grid [N m].
     omega
         The constant top speed of the runs without a top-speed input: the record's mean [rad/s].
     effects
@@ -102,6 +104,7 @@ class RecordSimulation:
 
     time: np.ndarray
     bit_speed: np.ndarray
+    torque_on_bit: np.ndarray
     omega: float
     effects: tuple[str, ...]
 
@@ -184,8 +187,10 @@ def simulate_record(data: Measurements | pd.DataFrame, law: BitRockLaw,
         channels={k: with_warmup(v) for k, v in channels.items()} or None,
         input_dt=dt, **{k: with_warmup(v) for k, v in inputs.items()},
     )
-    speed = np.interp(time - time[0] + warm * dt, result.time, result.bit_speed)
-    return RecordSimulation(time, speed, omega, tuple(effects))
+    grid = time - time[0] + warm * dt
+    return RecordSimulation(time, np.interp(grid, result.time, result.bit_speed),
+                            np.interp(grid, result.time, result.torque_on_bit), omega,
+                            tuple(effects))
 
 
 def dominant_period(speed: np.ndarray, rate_hz: float) -> float:
