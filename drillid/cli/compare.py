@@ -110,7 +110,7 @@ def dynamic_table(models: Sequence[tuple[str, dict[str, Any]]]) -> list[str]:
         measured column is the first's). One model: columns ``model`` and ``error``; several:
         one ``heading (error %)`` column each.
     """
-    from drillid.diagnose.compare import UNSCORED
+    from drillid.diagnose.dynamic import UNSCORED
 
     measured = models[0][1]["measured"]
     single = len(models) == 1

@@ -131,6 +131,12 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
                    f"{c['cv_rmse_Nm']:.4g} N m, improvement {c['improvement']:+.1%}, "
                    f"{c['folds_improved']}/{c['n_folds']} folds, significant={c['significant']}"
                    f", identifiable={c['identifiable']}")
+        cycles = c.get("dynamic", {}).get("cycle_statistics")
+        if cycles and cycles["n_scored_statistics"]:
+            click.echo(f"    cycle statistics (string level, not a test): mean error "
+                       f"{cycles['mean_abs_relative_error_without']:.1%} with the model's "
+                       f"drive, {cycles['mean_abs_relative_error_with']:.1%} with "
+                       f"{c['effect']}")
         for channel, line in c.get("dynamic", {}).get("spectral_lines", {}).items():
             # The spectral test can find an oscillating drive the slow-speed score misses.
             if line["found"]:

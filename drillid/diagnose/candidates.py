@@ -475,6 +475,11 @@ class Diagnosis:
                          "test).")
             else:
                 text += f" Harmonic F-test of {channel}: {line['reason']}."
+        cycles = details["cycle_statistics"]
+        if cycles["n_scored_statistics"]:
+            text += (f" Cycle statistics (string level, reported, not a test): mean error "
+                     f"{cycles['mean_abs_relative_error_without']:.1%} with the model's drive, "
+                     f"{cycles['mean_abs_relative_error_with']:.1%} with {name}.")
         text += " The law-level error is unchanged: the effect acts on the string's drive."
         if not result["identifiable"]:
             text += " Not identifiable from these data: " + "; ".join(result["reasons"]) + "."

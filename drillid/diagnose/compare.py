@@ -35,8 +35,8 @@ import pandas as pd
 from drillid.data.checks import fill_gaps
 from drillid.data.load import Measurements
 from drillid.data.prepared import PreparedData
-from drillid.data.preprocess import stick_threshold
 from drillid.diagnose.crossval import DEFAULT_FOLDS, MIN_GAP_S, block_folds, cross_validate
+from drillid.diagnose.dynamic import string_level_statistics
 from drillid.diagnose.fitting import WeightedLawProblem
 from drillid.errors import ConfigError, DataError
 from drillid.identify.policy import held_from_values
@@ -179,53 +179,6 @@ def _cross_validated(prepared: PreparedData, law: BitRockLaw, values: Mapping[st
 
 
 # ---------------------------------------------------------------------------------- dynamic
-def _cycle_statistics(metrics) -> dict[str, float]:
-    def mean(values):
-        return float(np.mean(values)) if len(values) else math.nan
-
-    return {
-        "period_s": float(metrics.period_s) if metrics.period_s else mean(
-            metrics.cycle_periods_s),
-        "stick_s": mean(metrics.stick_durations_s),
-        "slip_s": mean(metrics.slip_durations_s),
-        "gamma": float(metrics.gamma),
-        "peak_speed_rad_s": mean(metrics.peak_speeds_rad_s),
-        "min_speed_rad_s": float(metrics.speed_min),
-    }
-
-
-#: Statistics shown but left out of ``mean_abs_relative_error``: the lowest speed is about zero
-#: in stick, so its relative error means nothing.
-UNSCORED = ("min_speed_rad_s",)
-#: The torque statistics of :mod:`drillid.data.cycles` the dynamic level adds to the durations.
-TORQUE_STATISTICS = ("torque_stick_onset_Nm", "torque_slip_top_Nm")
-
-
-def _measured_torques(frame: pd.DataFrame, omega: float, threshold: float) -> dict[str, float]:
-    """The record's torque statistics per complete cycle (NaN without the torque column or
-    with fewer than two complete cycles)."""
-    from drillid.data.cycles import CycleTargets
-
-    nan = dict.fromkeys(TORQUE_STATISTICS, math.nan)
-    try:
-        targets = CycleTargets.from_record(frame, omega, threshold_rad_s=threshold,
-                                           source="record")
-    except DataError as error:
-        logger.info("no measured torque statistics: %s", error)
-        return nan
-    return {name: (targets.statistics[name].value if name in targets.statistics else math.nan)
-            for name in TORQUE_STATISTICS}
-
-
-def _simulated_torques(time: np.ndarray, speed: np.ndarray, torque: np.ndarray, omega: float,
-                       threshold: float) -> dict[str, float]:
-    """The same torque statistics of the (noiseless) simulated trace, interpolated crossings."""
-    from drillid.data.cycles import trace_statistics
-
-    statistics = trace_statistics(time, speed, torque, omega, threshold)
-    return {name: float(statistics[name]) for name in TORQUE_STATISTICS}
-
-
 def _spectrum(speed: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
     from scipy.signal import welch
 
@@ -273,7 +226,6 @@ def dynamic_comparison(
         ``simulated_series`` (time, bit speed) and ``simulated_torque`` on the same grid.
     """
     from drillid.diagnose.dynamic import simulate_record
-    from drillid.simulate.metrics import analyse
 
     frame = data.frame if isinstance(data, Measurements) else data
     if "top_speed_rad_s" not in frame.columns:
@@ -295,28 +247,7 @@ def dynamic_comparison(
     sim_time = run.time - time[0]
     sim_speed = run.bit_speed
     sim_torque = run.torque_on_bit
-    # The measured speed carries sensor noise around zero in stick: the stick threshold is the
-    # record's own (five noise levels), for both series so they are judged alike.
-    threshold = max(float(stick_threshold(speed)), 0.05)
-    measured_metrics = analyse(time - time[0], speed, omega, steady_from=0.0,
-                               stick_threshold=threshold)
-    simulated_metrics = analyse(sim_time, sim_speed, omega, steady_from=0.0,
-                                stick_threshold=threshold)
-    measured = _cycle_statistics(measured_metrics) | _measured_torques(frame, omega, threshold)
-    simulated = _cycle_statistics(simulated_metrics) | _simulated_torques(
-        sim_time, sim_speed, sim_torque, omega, threshold)
-    if not simulated_metrics.sticks and math.isfinite(simulated["period_s"]):
-        # A model whose bit never sticks has a stick of 0 s and slips for the whole cycle (the
-        # convention of drillid.data.cycles.trace_statistics): a -100 % error where the record
-        # sticks, not a statistic left out of the mean.
-        simulated["stick_s"], simulated["slip_s"] = 0.0, simulated["period_s"]
-    errors = {}
-    for key in measured:
-        if math.isfinite(measured[key]) and math.isfinite(simulated[key]) and measured[key]:
-            errors[key] = (simulated[key] - measured[key]) / abs(measured[key])
-        else:
-            errors[key] = math.nan
-    finite = [abs(v) for k, v in errors.items() if math.isfinite(v) and k not in UNSCORED]
+    cycles = string_level_statistics(frame, sim_time, sim_speed, sim_torque, omega)
     f_measured, p_measured = _spectrum(speed, rate)
     f_simulated, p_simulated = _spectrum(sim_speed, rate)
     top = fill_gaps(frame["top_speed_rad_s"].to_numpy(dtype=float),
@@ -325,14 +256,9 @@ def dynamic_comparison(
         "drive": drive,
         "omega_rad_s": omega,
         "top_speed_std_rad_s": float(np.std(top)),
-        "measured": measured,
-        "simulated": simulated,
-        "relative_errors": errors,
-        "mean_abs_relative_error": float(np.mean(finite)) if finite else math.nan,
-        "n_scored_statistics": len(finite),
+        **cycles,
         "spectra": {"measured": (f_measured, p_measured),
                     "simulated": (f_simulated, p_simulated)},
         "simulated_series": (sim_time, sim_speed),
         "simulated_torque": sim_torque,
-        "stick_threshold_rad_s": threshold,
     }

@@ -23,6 +23,14 @@ blocks by more than the threshold. The first and last half window are left out (
 average is one-sided there). Nothing is fitted at this level (``top_drive`` has no parameters),
 so there is no training set to hold out.
 
+The string level
+----------------
+The cycle statistics of ``drillid compare`` (period, stick and slip durations, gamma, peak
+speed, the torques approaching stick and at the top of slip) are computed for both runs and
+reported with their mean relative error against the record's: what the effect does to the
+cycles a driller sees. They are not a test of their own (a record holds a few cycles and no
+significance rule is defined on them), so they do not decide the verdict.
+
 The spectral test
 -----------------
 The slow speed averages out a drive that *oscillates* with a period near the stick-slip period
@@ -60,6 +68,7 @@ import pandas as pd
 
 from drillid.data.checks import fill_gaps
 from drillid.data.load import Measurements
+from drillid.data.preprocess import stick_threshold
 from drillid.diagnose.crossval import IMPROVEMENT_THRESHOLD, significance
 from drillid.diagnose.spectral import FALSE_ALARM, detect_line, harmonic_f_test, refine_peak
 from drillid.errors import ConfigError, DataError
@@ -68,9 +77,9 @@ from drillid.model.law import BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["INERT_FRACTION", "SLOW_WINDOW_PERIODS", "RecordSimulation", "dominant_period",
-           "score_dynamic_effect", "simulate_record", "slow_speed", "spectral_lines",
-           "stick_slip_frequency"]
+__all__ = ["INERT_FRACTION", "SLOW_WINDOW_PERIODS", "TORQUE_STATISTICS", "UNSCORED",
+           "RecordSimulation", "dominant_period", "score_dynamic_effect", "simulate_record",
+           "slow_speed", "spectral_lines", "stick_slip_frequency", "string_level_statistics"]
 
 #: Width of the slow-speed moving average, in dominant periods of the measured bit speed.
 SLOW_WINDOW_PERIODS = 3.0
@@ -263,6 +272,126 @@ def slow_speed(speed: np.ndarray, window: int) -> np.ndarray:
     return pd.Series(speed).rolling(window, center=True).mean().to_numpy()
 
 
+# ---------------------------------------------------------------------------- string level
+def _cycle_statistics(metrics) -> dict[str, float]:
+    def mean(values):
+        return float(np.mean(values)) if len(values) else math.nan
+
+    return {
+        "period_s": float(metrics.period_s) if metrics.period_s else mean(
+            metrics.cycle_periods_s),
+        "stick_s": mean(metrics.stick_durations_s),
+        "slip_s": mean(metrics.slip_durations_s),
+        "gamma": float(metrics.gamma),
+        "peak_speed_rad_s": mean(metrics.peak_speeds_rad_s),
+        "min_speed_rad_s": float(metrics.speed_min),
+    }
+
+
+#: Statistics shown but left out of ``mean_abs_relative_error``: the lowest speed is about zero
+#: in stick, so its relative error means nothing.
+UNSCORED = ("min_speed_rad_s",)
+#: The torque statistics of :mod:`drillid.data.cycles` the dynamic level adds to the durations.
+TORQUE_STATISTICS = ("torque_stick_onset_Nm", "torque_slip_top_Nm")
+
+
+def _measured_torques(frame: pd.DataFrame, omega: float, threshold: float) -> dict[str, float]:
+    """The record's torque statistics per complete cycle (NaN without the torque column or
+    with fewer than two complete cycles)."""
+    from drillid.data.cycles import CycleTargets
+
+    nan = dict.fromkeys(TORQUE_STATISTICS, math.nan)
+    try:
+        targets = CycleTargets.from_record(frame, omega, threshold_rad_s=threshold,
+                                           source="record")
+    except DataError as error:
+        logger.info("no measured torque statistics: %s", error)
+        return nan
+    return {name: (targets.statistics[name].value if name in targets.statistics else math.nan)
+            for name in TORQUE_STATISTICS}
+
+
+def _simulated_torques(time: np.ndarray, speed: np.ndarray, torque: np.ndarray, omega: float,
+                       threshold: float) -> dict[str, float]:
+    """The same torque statistics of the (noiseless) simulated trace, interpolated crossings."""
+    from drillid.data.cycles import trace_statistics
+
+    statistics = trace_statistics(time, speed, torque, omega, threshold)
+    return {name: float(statistics[name]) for name in TORQUE_STATISTICS}
+
+
+def string_level_statistics(frame: pd.DataFrame, sim_time: np.ndarray, sim_speed: np.ndarray,
+                            sim_torque: np.ndarray, omega: float) -> dict[str, Any]:
+    """Cycle statistics of a record and of a simulation over it, and their errors.
+
+    Parameters
+    ----------
+    frame
+        The record (``time_s``, ``bit_speed_rad_s``, and ``torque_on_bit_Nm`` for the torque
+        statistics).
+    sim_time, sim_speed, sim_torque
+        The simulation on the record's grid, time from the record's first sample [s].
+    omega
+        The top speed the severity is relative to [rad/s].
+
+    Returns
+    -------
+    dict
+        ``measured`` and ``simulated`` (statistic -> value), ``relative_errors``,
+        ``mean_abs_relative_error``, ``n_scored_statistics`` and ``stick_threshold_rad_s``, as
+        described by :func:`drillid.diagnose.compare.dynamic_comparison`.
+    """
+    from drillid.simulate.metrics import analyse
+
+    time = frame["time_s"].to_numpy(dtype=float)
+    speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
+    # The measured speed carries sensor noise around zero in stick: the stick threshold is the
+    # record's own (five noise levels), for both series so they are judged alike.
+    threshold = max(float(stick_threshold(speed)), 0.05)
+    measured_metrics = analyse(time - time[0], speed, omega, steady_from=0.0,
+                               stick_threshold=threshold)
+    simulated_metrics = analyse(sim_time, sim_speed, omega, steady_from=0.0,
+                                stick_threshold=threshold)
+    measured = _cycle_statistics(measured_metrics) | _measured_torques(frame, omega, threshold)
+    simulated = _cycle_statistics(simulated_metrics) | _simulated_torques(
+        sim_time, sim_speed, sim_torque, omega, threshold)
+    if not simulated_metrics.sticks and math.isfinite(simulated["period_s"]):
+        # A model whose bit never sticks has a stick of 0 s and slips for the whole cycle (the
+        # convention of drillid.data.cycles.trace_statistics): a -100 % error where the record
+        # sticks, not a statistic left out of the mean.
+        simulated["stick_s"], simulated["slip_s"] = 0.0, simulated["period_s"]
+    errors = {}
+    for key in measured:
+        if math.isfinite(measured[key]) and math.isfinite(simulated[key]) and measured[key]:
+            errors[key] = (simulated[key] - measured[key]) / abs(measured[key])
+        else:
+            errors[key] = math.nan
+    finite = [abs(v) for k, v in errors.items() if math.isfinite(v) and k not in UNSCORED]
+    return {
+        "measured": measured,
+        "simulated": simulated,
+        "relative_errors": errors,
+        "mean_abs_relative_error": float(np.mean(finite)) if finite else math.nan,
+        "n_scored_statistics": len(finite),
+        "stick_threshold_rad_s": threshold,
+    }
+
+
+def _cycle_scores(frame: pd.DataFrame, time: np.ndarray,
+                  runs: Mapping[str, RecordSimulation]) -> dict[str, Any]:
+    """The string level of ``drillid compare`` for each run: the record's cycle statistics,
+    each run's, and each run's mean relative error over them (reported beside the tests)."""
+    scores: dict[str, Any] = {}
+    for key, run in runs.items():
+        level = string_level_statistics(frame, run.time - time[0], run.bit_speed,
+                                        run.torque_on_bit, run.omega)
+        scores["measured"] = level["measured"]
+        scores[key] = level["simulated"]
+        scores[f"mean_abs_relative_error_{key}"] = level["mean_abs_relative_error"]
+        scores["n_scored_statistics"] = level["n_scored_statistics"]
+    return scores
+
+
 def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitRockLaw,
                          values: Mapping[str, float], string: Any,
                          blocks: Sequence[tuple[float, float]],
@@ -300,7 +429,11 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
         effect's RMS change of the slow speed, the stick-slip frequency and
         ``spectral_lines``, :func:`spectral_lines`) and ``series`` (numpy arrays: ``time`` and
         the slow speeds ``measured``, ``without``, ``with``, NaN where the window is
-        incomplete; for figures, not for JSON).
+        incomplete; for figures, not for JSON). ``details["cycle_statistics"]`` has the
+        string level of ``drillid compare`` for both runs: the record's cycle statistics
+        (``measured``), each run's (``without``, ``with``) and
+        ``mean_abs_relative_error_without`` / ``_with``. It is reported, not a test (no
+        significance rule over a record's few cycles).
     """
     from drillid.simulate.runner import Simulator
 
@@ -347,6 +480,7 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
             f"it changes the simulated slow bit speed by {change:.2g} rad/s RMS, less than "
             f"{INERT_FRACTION:.1%} of Omega, and its channels carry no line: it does nothing "
             "on these data")
+    cycles = _cycle_scores(frame, time, {"without": without, "with": with_effect})
     logger.info("dynamic %s: slow-speed improvement %.3g (significant %s); line test %s",
                 name, rule["improvement"], rule["significant"],
                 "; ".join(line["reason"] for line in lines.values()) or "not applicable")
@@ -368,6 +502,7 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
             "drive_without": drive or ["constant"],
             "stick_slip_frequency_hz": stick_slip_hz,
             "spectral_lines": lines,
+            "cycle_statistics": cycles,
         },
         "series": {"time": time, **slow},
     }

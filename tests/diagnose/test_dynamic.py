@@ -54,6 +54,12 @@ def test_the_measured_drive_reproduces_a_top_drive_record(driven, simulator) -> 
     # The generator's wander is 5 % of Omega: the effect moves the slow speed far above the
     # inertness floor.
     assert score["details"]["slow_speed_change_rms_rad_s"] > 10 * INERT_FRACTION * 12.6
+    # The string level, reported beside the tests: the true drive brings the simulated cycles
+    # (period, gamma, peak speed; this law does not stick) to the record's (measured on this
+    # seed: 3.4 % -> 0.6 % mean error).
+    cycles = score["details"]["cycle_statistics"]
+    assert cycles["n_scored_statistics"] >= 3
+    assert cycles["mean_abs_relative_error_with"] < 0.5 * cycles["mean_abs_relative_error_without"]
 
 
 def test_a_constant_drive_is_inert_and_never_a_discovery(constant, simulator) -> None:
@@ -62,6 +68,9 @@ def test_a_constant_drive_is_inert_and_never_a_discovery(constant, simulator) ->
     assert not score["identifiable"]
     assert "does nothing on these data" in score["reasons"][0]
     assert not score["significant"]
+    cycles = score["details"]["cycle_statistics"]  # a constant drive leaves the cycles alone
+    assert abs(cycles["mean_abs_relative_error_with"]
+               - cycles["mean_abs_relative_error_without"]) < 0.005
 
 
 def test_simulated_record_follows_the_generators_noise_free_truth(driven, simulator) -> None:

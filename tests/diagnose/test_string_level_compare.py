@@ -29,7 +29,8 @@ from drillid.cli.common import DEFAULT_PARAMS
 from drillid.cli.compare import echo_dynamic_level
 from drillid.cli.main import cli
 from drillid.data.cycles import CycleTargets
-from drillid.diagnose.compare import TORQUE_STATISTICS, dynamic_comparison
+from drillid.diagnose.compare import dynamic_comparison
+from drillid.diagnose.dynamic import TORQUE_STATISTICS
 from drillid.diagnose.report import compare_markdown
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
