@@ -53,6 +53,8 @@ def test_published_targets_give_a_labelled_parameter_file_and_the_json_summary(r
     (["--level", "cycles", "--targets", TARGETS, "--string", STRING, "--fix", "b1=900"],
      ["--fix"]),
     ([], ["DATA"]),
+    (["--level", "cycles", "--targets", TARGETS, "--string", STRING, "--search-range", "1"],
+     ["--search-range", "1"]),
 ])
 def test_bad_cycle_level_input_is_named(runner, tmp_path, arguments, words):
     out = tmp_path / "p.toml"
