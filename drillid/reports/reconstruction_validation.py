@@ -39,6 +39,7 @@ from drillid.sweep.executors import LocalExecutor, available_cores
 from drillid.sweep.plan import SweepConfig, omega_grid
 from drillid.sweep.run import run_sweep
 from drillid.sweep.stats import crossing_speed
+from drillid.toolchain import kernel_cache_dir
 
 logger = logging.getLogger(__name__)
 
@@ -163,6 +164,12 @@ def _durations_first(printed: ModelParameters, string: StringDescription,
     return dict(fit.cycles_model_)
 
 
+def sweep_cache_folder(config: SweepConfig) -> Path:
+    """The resumable results folder of the full section's sweep ``config``."""
+    folder = f"reconstruction-{config.config_hash()}"
+    return kernel_cache_dir().parent / "validate" / folder / "sweep"
+
+
 def reconstruction_section(quick: bool = False, figures: Path | None = None) -> str:
     """Markdown section "The reconstructed parameter set (issue 12)".
 
@@ -170,8 +177,9 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
     a robust-speed search on a 3 rad/s grid capped at 60 samples (about two minutes on 2
     cores), labelled.
     ``quick=False``: 2000-s runs, the grid 6:27:1 plus 20.5 rad/s with 500 samples x 2000 s
-    (the paper's), and robust-speed with its defaults (40 minutes or more on 2 cores: the
-    accuracy check gives this law a 2.5-ms step, eight times the printed law's work).
+    (the paper's), and robust-speed with its defaults. Hours on 2 cores: the accuracy check
+    gives this law a 1.25-ms step (its period at 16.5 and 27 rad/s needs it), sixteen times the
+    printed law's 20 ms. The sweep is resumable (:func:`sweep_cache_folder`).
     """
     started = time.perf_counter()
     string = StringDescription.from_toml(resource_path(FIELD_STRING))
@@ -201,12 +209,19 @@ def reconstruction_section(quick: bool = False, figures: Path | None = None) -> 
         step_problem = str(error)
     summary, search = None, None
     if step_problem is None:
-        with tempfile.TemporaryDirectory(prefix="drillid-reconstruction-") as folder:
-            config = SweepConfig.from_parameters(reconstructed,
-                                                 reconstructed.apply_to_string(string),
-                                                 omegas, samples, duration=run_duration)
-            summary = run_sweep(config, Path(folder) / "sweep", LocalExecutor(),
-                                progress=False, threshold=THRESHOLD).summary
+        config = SweepConfig.from_parameters(reconstructed, reconstructed.apply_to_string(string),
+                                             omegas, samples, duration=run_duration)
+        if quick:
+            with tempfile.TemporaryDirectory(prefix="drillid-reconstruction-") as folder:
+                summary = run_sweep(config, Path(folder) / "sweep", LocalExecutor(),
+                                    progress=False, threshold=THRESHOLD).summary
+        else:
+            # Hours of work: kept in the cache, keyed by the sweep's identity, so that an
+            # interrupted `drillid validate` resumes it (and a finished one is read back).
+            folder = sweep_cache_folder(config)
+            logger.info("reconstruction sweep in %s (resumable)", folder)
+            summary = run_sweep(config, folder, LocalExecutor(), progress=True,
+                                threshold=THRESHOLD).summary
         sampler = CommonRandomSampler(reconstructed, reconstructed.apply_to_string(string),
                                       duration=run_duration, root_seed=0,
                                       executor=LocalExecutor())
