@@ -126,7 +126,7 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
     const casadi_real *arg[DRILLID_MAX_ARGS];
     casadi_real *res[DRILLID_MAX_ARGS];
     double t = *torque, r = 0.0, slope = 0.0, lo = -INFINITY, hi = INFINITY, next;
-    double t_before = NAN, slope_before = NAN;
+    double t_before = NAN, slope_before = NAN, tol;
     int evaluations = 0, newton;
     arg[0] = &t;
     arg[1] = &w_star;
@@ -152,14 +152,15 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
     while (evaluations < max_iter) {
         if (drillid_residual(arg, res, work->iw, work->w, 0)) return -1;
         ++evaluations;
-        if (isfinite(r) && fabs(r) <= rtol * (1.0 + fabs(t))) {
+        tol = rtol * (1.0 + fabs(t)); /* N m: of R, of the bracket and of a Newton step */
+        if (isfinite(r) && fabs(r) <= tol) {
             *converged = 1;
             break;
         }
         if (isfinite(r)) {
             if (r > 0.0) hi = t; else lo = t;
         }
-        if (hi - lo <= rtol * (1.0 + fabs(t))) {
+        if (hi - lo <= tol) {
             /* The root is bracketed to the tolerance, in N m of torque, although |R| is not
              * below it: R jumps there. It does where the law's torque jumps at zero speed
              * (w^b4 with a small b4 is a step): the bit sticks, the torque is the one the
@@ -175,7 +176,7 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
             break;
         }
         next = (isfinite(r) && isfinite(slope) && slope > 0.0) ? t - r / slope : NAN;
-        if (fabs(next - t) <= rtol * (1.0 + fabs(t))) {
+        if (fabs(next - t) <= tol) {
             /* The Newton correction is below the tolerance in N m of torque although |R| is
              * not: R is so steep here (a law rising almost vertically off zero speed) that
              * one unit in the last place of T moves it by more than the tolerance. Accept
