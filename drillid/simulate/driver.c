@@ -216,8 +216,9 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
                     next = 0.5 * (lo + hi);
                 }
             } else if (isfinite(r)) {
-                /* No usable Newton step (a non-positive or non-finite slope) and an
-                 * unbounded side: a unit-slope step, the slope of R without the law. */
+                /* No usable Newton step (a non-positive or non-finite slope, or one that
+                 * leaves the bracket) and an unbounded side: a unit-slope step, the slope of R
+                 * without the law. */
                 next = t - r;
             } else {
                 break; /* non-finite residual and no finite bracket: nothing left to try */
