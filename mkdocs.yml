@@ -13,6 +13,8 @@ nav:
   - Diagnosis of the lab record: diagnosis-lab.md
   - Stochastic model and sweep: stochastic.md
   - Robust minimum speed: design.md
+  - Top-drive models: top_drive.md
+  - Top-drive control: control.md
   - CLI reference: cli.md
   - Validation: validation.md
   - Performance: performance.md

@@ -13,6 +13,7 @@ CASES: dict[str, str] = {
     "CYCLES": "drillid.bench.cycles:run",
     "DEFAULTS": "drillid.bench.defaults:run",
     "DIAGNOSE": "drillid.bench.diagnose:run",
+    "DRIVE": "drillid.bench.top_drive:run",
     "LAWFIT": "drillid.bench.lawfit:run",
 }
 #: Cases run only when named (``--cases STUDY``): minutes of work, not part of the default set.

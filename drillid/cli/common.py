@@ -37,7 +37,8 @@ __all__ = [
     "quick_option", "record_options",
     "renamed_option", "report_option", "reports_errors", "run_options",
     "severity_threshold_option", "smoothing_option",
-    "speed_option", "speed_range_option", "string_option", "write_json",
+    "speed_option", "speed_range_option", "string_option", "top_drive_option", "write_json",
+    "apply_top_drive",
 ]
 
 DEFAULT_STRING = resource_path(FIELD_STRING)
@@ -392,11 +393,45 @@ def speed_range_option(default: str, help: str, *, single: bool = True,
     return _with_aliases(option, aliases, "--omega", "omega", False, {"callback": callback})
 
 
+def _top_drive(_context: click.Context, _param: click.Parameter, value: str | None
+               ) -> tuple[str, dict[str, float]] | None:
+    if value is None:
+        return None
+    name, _, settings = value.partition(":")
+    try:
+        return name.strip(), parse_assignments(settings, "--top-drive") or {}
+    except ConfigError as error:
+        raise click.BadParameter(f"{error} (NAME[:KEY=VALUE,...], e.g. "
+                                 "pi:kp_N_m_s_rad=465)", param_hint="--top-drive") from None
+
+
+def top_drive_option() -> Callable:
+    """``--top-drive NAME[:KEY=VALUE,...]`` (passed as ``top_drive``: (name, values) or None)."""
+    from drillid.model.drives import TOP_DRIVES
+
+    return click.option(
+        "--top-drive", "top_drive", default=None, metavar="NAME[:KEY=VALUE,...]",
+        callback=_top_drive,
+        help=f"Top drive: {', '.join(sorted(TOP_DRIVES))}, with optional parameter values "
+             "(e.g. pi:kp_N_m_s_rad=465); values not given are derived from the string. "
+             "Default: the string file's [top_drive] table, else constant (the paper's).")
+
+
+def apply_top_drive(string: Any, top_drive: tuple[str, dict[str, float]] | None) -> Any:
+    """``string`` driven by the ``--top-drive`` choice (unchanged when there is none)."""
+    if top_drive is None:
+        return string
+    name, values = top_drive
+    return string.with_top_drive(name, **values)
+
+
 def run_options(duration_help: str = "Length of each run [s].") -> Callable:
-    """``--params``, ``--string``, ``--duration`` and ``--seed`` of the stochastic commands."""
+    """``--params``, ``--string``, ``--top-drive``, ``--duration`` and ``--seed`` of the
+    stochastic commands."""
     options = [
         params_option(help="Parameter file (law and PSD of eta)."),
         string_option(help="String description file."),
+        top_drive_option(),
         click.option("--duration", type=float, default=2000.0, show_default=True,
                      help=duration_help),
         click.option("--seed", type=int, default=0, show_default=True,

@@ -20,6 +20,7 @@ COMMANDS: dict[str, str] = {
     "calibrate": "drillid.cli.calibrate:calibrate",
     "calibrate-lab-report": "drillid.cli.calibrate:calibrate_lab_report",
     "compare": "drillid.cli.compare:compare",
+    "control-report": "drillid.cli.robust_speed:control_report",
     "demo": "drillid.cli.demo:demo",
     "diagnose": "drillid.cli.diagnose:diagnose",
     "diagnose-lab-report": "drillid.cli.diagnose:diagnose_lab_report",

@@ -10,6 +10,7 @@ import click
 from click.core import ParameterSource
 
 from drillid.cli.common import (
+    apply_top_drive,
     executor_options,
     json_option,
     out_file_option,
@@ -32,8 +33,8 @@ DEFAULT_GRID_STEP = 1.0
 
 
 def _sampler(params: Path, string_path: Path, duration: float, seed: int,
-             workers: int | None, scheduler: str | None, psd_scale: float = 1.0
-             ) -> tuple[Any, Any]:
+             workers: int | None, scheduler: str | None, psd_scale: float = 1.0,
+             top_drive: tuple[str, dict[str, float]] | None = None) -> tuple[Any, Any]:
     """A common-random-numbers sampler of the stochastic model and the executor it runs on."""
     from drillid.design.sampler import CommonRandomSampler
     from drillid.model.params_io import ModelParameters
@@ -41,7 +42,7 @@ def _sampler(params: Path, string_path: Path, duration: float, seed: int,
     from drillid.sweep.executors import SerialExecutor, make_executor
 
     parameters = ModelParameters.read(params)
-    string = StringDescription.from_toml(string_path)
+    string = apply_top_drive(StringDescription.from_toml(string_path), top_drive)
     executor = SerialExecutor() if workers == 1 and not scheduler else make_executor(
         workers, scheduler)
     return CommonRandomSampler(parameters, string, duration=duration, root_seed=seed,
@@ -80,7 +81,8 @@ def _common(function: Callable) -> Callable:
 @click.option("--psd-scales", default="", help="Also report Omega* with eta's std scaled by "
               "these factors, e.g. 1,5,14 (the paper's text suggests std 20 %, 14x its PSD).")
 @reports_errors
-def robust_speed(params: Path, string_path: Path, duration: float, seed: int, threshold: float,
+def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float]] | None,
+                 duration: float, seed: int, threshold: float,
                  risk: float, confidence: float, workers: int | None, scheduler: str | None,
                  json_path: Path | None, report_dir: Path | None,
                  omega: tuple[float, float, float | None], grid_step: float | None,
@@ -99,7 +101,8 @@ def robust_speed(params: Path, string_path: Path, duration: float, seed: int, th
         step = grid_step
     grid_step = step if step is not None else DEFAULT_GRID_STEP
     scales = [float(s) for s in psd_scales.split(",") if s.strip()] if psd_scales else []
-    sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler)
+    sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler,
+                                 top_drive=top_drive)
     try:
         search = RobustSpeed(threshold=threshold, risk=risk, confidence=confidence,
                              omega_range=(low, high), grid_step=grid_step,
@@ -111,7 +114,8 @@ def robust_speed(params: Path, string_path: Path, duration: float, seed: int, th
         result["deterministic"] = deterministic
         robustness = []
         for scale in scales:
-            scaled, _ = _sampler(params, string_path, duration, seed, 1, None, psd_scale=scale)
+            scaled, _ = _sampler(params, string_path, duration, seed, 1, None, psd_scale=scale,
+                                 top_drive=top_drive)
             scaled.executor = executor
             other = RobustSpeed(threshold=threshold, risk=risk, confidence=confidence,
                                 omega_range=(low, high), grid_step=grid_step,
@@ -156,7 +160,8 @@ def robust_speed(params: Path, string_path: Path, duration: float, seed: int, th
               help="Realizations per design point.")
 @click.option("--grid", default="6x4", show_default=True, help="Design grid NOMEGAxNSCALE.")
 @reports_errors
-def robust_design(params: Path, string_path: Path, duration: float, seed: int,
+def robust_design(params: Path, string_path: Path,
+                  top_drive: tuple[str, dict[str, float]] | None, duration: float, seed: int,
                   threshold: float, risk: float, confidence: float, workers: int | None,
                   scheduler: str | None, json_path: Path | None, report_dir: Path | None,
                   omega: tuple[float, float, None], wob_scale: tuple[float, float],
@@ -171,7 +176,8 @@ def robust_design(params: Path, string_path: Path, duration: float, seed: int,
         assert len(shape) == 2
     except (ValueError, AssertionError):
         raise click.BadParameter(f"--grid must look like 6x4, got {grid!r}") from None
-    sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler)
+    sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler,
+                                 top_drive=top_drive)
     try:
         study = DesignVectorStudy(omega_range=(omega_low, omega_high),
                                   scale_range=(scale_low, scale_high), threshold=threshold,
@@ -238,6 +244,29 @@ def design_report(out: Path | None, params: Path, string_path: Path, workers: in
     try:
         path = write_design_report(out, params, string_path, executor, quick=quick,
                                    progress=lambda message: click.echo(message, err=True))
+    finally:
+        executor.close()
+    click.echo(f"wrote {path}")
+
+
+@click.command("control-report")
+@out_file_option("Page to write; its figures go to figures/ beside it (default: "
+                 "docs/control.md of the drillid checkout holding the working folder; required "
+                 "elsewhere).")
+@click.option("--workers", type=click.IntRange(min=1), default=None,
+              help="Local worker processes (default: every available core).")
+@quick_option("Short runs and few samples (for tests).")
+@reports_errors
+def control_report(out: Path | None, workers: int | None, quick: bool) -> None:
+    """Run every top drive on the paper's case and write docs/control.md (resumable)."""
+    from drillid.reports.control_report import write_control_report
+    from drillid.sweep.executors import SerialExecutor, make_executor
+
+    out = page_default(out, "--out", "docs/control.md")
+    executor = SerialExecutor() if workers == 1 else make_executor(workers)
+    try:
+        path = write_control_report(out, executor, quick=quick,
+                                    progress=lambda message: click.echo(message, err=True))
     finally:
         executor.close()
     click.echo(f"wrote {path}")

@@ -9,6 +9,7 @@ from typing import Any
 import click
 
 from drillid.cli.common import (
+    apply_top_drive,
     json_option,
     out_file_option,
     params_option,
@@ -17,6 +18,7 @@ from drillid.cli.common import (
     speed_option,
     step_option,
     string_option,
+    top_drive_option,
     write_json,
 )
 from drillid.simulate.convergence import DEFAULT_CHECK_DURATION, resolve_step
@@ -57,11 +59,31 @@ def run_summary(string: Any, result: Any, metrics: Any, params_path: Path) -> di
         "dt_choice": result.step_choice,
         "params": str(params_path),
         "string": string.source,
+        "top_drive": top_drive_summary(string, result),
+    }
+
+
+def top_drive_summary(string: Any, result: Any) -> dict[str, Any]:
+    """The drive, its values (given or derived from the string) and the top's response."""
+    from drillid.model.drives.system import string_properties
+
+    spec = string.top_drive
+    steady = result.frame()
+    steady = steady[steady["time_s"] >= steady["time_s"].iloc[-1] / 2]
+    return {
+        "name": spec.name,
+        "values": spec.values(string_properties(string)),
+        "given": sorted(dict(spec.given)),
+        "top_speed_range_rad_s": [float(steady["top_speed_rad_s"].min()),
+                                  float(steady["top_speed_rad_s"].max())],
+        "motor_torque_range_Nm": [float(steady["motor_torque_Nm"].min()),
+                                  float(steady["motor_torque_Nm"].max())],
     }
 
 
 def run_model(string_path: Path, params: Path, omega: float, duration: float, scheme: str,
-              dt: float | str | None, seed: int | None = None, eta_scale: float = 1.0
+              dt: float | str | None, seed: int | None = None, eta_scale: float = 1.0,
+              top_drive: tuple[str, dict[str, float]] | None = None
               ) -> tuple[Any, Any, Any]:
     """Load the string and parameters, simulate, and return (string, result, metrics).
 
@@ -79,13 +101,15 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
         Seed of a realization of eta (a stochastic run); None for the deterministic law.
     eta_scale
         Multiplies the standard deviation of eta (its PSD scale).
+    top_drive
+        ``(name, values)`` of ``--top-drive``; None keeps the string file's drive.
     """
     from drillid.model.gaussian import GaussianProcess
     from drillid.model.params_io import ModelParameters
     from drillid.model.string import StringDescription
     from drillid.simulate.runner import Simulator
 
-    string = StringDescription.from_toml(string_path)
+    string = apply_top_drive(StringDescription.from_toml(string_path), top_drive)
     parameters = ModelParameters.read(params)
     string = parameters.apply_to_string(string)
     if parameters.law.channels:
@@ -115,6 +139,7 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
 @click.command()
 @string_option(help="String description file (sections, mesh, modes, damping).",
                aliases=("--config",))
+@top_drive_option()
 @params_option(help="Bit-rock parameter file (as written by `drillid calibrate`).")
 @speed_option(default=None, help="Top-drive speed [rad/s].")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
@@ -128,11 +153,12 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
 @json_option("Write the summary to this JSON file.")
 @report_option("Write figures (PNG) into this folder.", aliases=("--figures",))
 @reports_errors
-def simulate(string_path: Path, params: Path, omega: float, duration: float, scheme: str,
-             dt: float | None, seed: int | None, out: Path | None, json_path: Path | None,
-             report_dir: Path | None) -> None:
+def simulate(string_path: Path, top_drive: tuple[str, dict[str, float]] | None, params: Path,
+             omega: float, duration: float, scheme: str, dt: float | None, seed: int | None,
+             out: Path | None, json_path: Path | None, report_dir: Path | None) -> None:
     """Simulate the string at top speed OMEGA and report the steady-state response."""
-    string, result, metrics = run_model(string_path, params, omega, duration, scheme, dt, seed)
+    string, result, metrics = run_model(string_path, params, omega, duration, scheme, dt, seed,
+                                        top_drive=top_drive)
     summary = run_summary(string, result, metrics, params)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -163,6 +189,16 @@ def format_summary(summary: dict[str, Any]) -> str:
         f"stick phases (speed < {summary['stick_threshold_rad_s']:g} rad/s): "
         f"{len(summary['stick_durations_s'])}",
     ]
+    drive = summary["top_drive"]
+    if drive["values"]:
+        values = ", ".join(f"{name} = {value:.4g}{'' if name in drive['given'] else ' (default)'}"
+                           for name, value in drive["values"].items())
+        speeds, torques = drive["top_speed_range_rad_s"], drive["motor_torque_range_Nm"]
+        lines.append(f"top drive {drive['name']}: {values}; top speed {speeds[0]:.3f} .. "
+                     f"{speeds[1]:.3f} rad/s, motor torque {torques[0]:.0f} .. "
+                     f"{torques[1]:.0f} N m")
+    else:
+        lines.append(f"top drive {drive['name']} (the top turns at the set speed)")
     choice = summary.get("dt_choice")
     if choice:
         worst = max((abs(t["gamma_error"]) for t in choice["trials"]

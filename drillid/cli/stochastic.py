@@ -24,7 +24,8 @@ from drillid.cli.common import (
               help="Upper bound on the runs used to collect the cycles.")
 @report_option("Folder for the figures and stochastic.json.", required=True, aliases=("--out",))
 @reports_errors
-def stochastic(params: Path, string_path: Path, duration: float, seed: int, omega: float,
+def stochastic(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float]] | None,
+               duration: float, seed: int, omega: float,
                cycles: int, max_realizations: int, report_dir: Path) -> None:
     """Make the paper's Figs 7-10 for one top speed of the stochastic model.
 
@@ -38,7 +39,7 @@ def stochastic(params: Path, string_path: Path, duration: float, seed: int, omeg
     from drillid.plots import stochastic as plots
     from drillid.simulate.stochastic import StochasticSimulator, stick_slip_statistics
 
-    model, string = load_model(params, string_path)
+    model, string = load_model(params, string_path, top_drive)
     if model.psd is None:
         raise ConfigError(f"{params} has no [psd] table: the stochastic model needs the PSD of "
                           "eta (see calibration/paper.toml)")

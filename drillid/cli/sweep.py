@@ -8,6 +8,7 @@ from typing import Any
 import click
 
 from drillid.cli.common import (
+    apply_top_drive,
     executor_options,
     reports_errors,
     run_options,
@@ -17,8 +18,10 @@ from drillid.cli.common import (
 )
 
 
-def load_model(params: Path, string_path: Path) -> tuple[Any, Any]:
-    """The parameter file and the string, with string-level values of a calibrated file.
+def load_model(params: Path, string_path: Path,
+               top_drive: tuple[str, dict[str, float]] | None = None) -> tuple[Any, Any]:
+    """The parameter file and the string (driven by ``top_drive``, the ``--top-drive`` choice,
+    when given), with string-level values of a calibrated file.
 
     Returns
     -------
@@ -30,7 +33,8 @@ def load_model(params: Path, string_path: Path) -> tuple[Any, Any]:
     from drillid.model.string import StringDescription
 
     model = ModelParameters.read(params)
-    return model, model.apply_to_string(StringDescription.from_toml(string_path))
+    string = apply_top_drive(StringDescription.from_toml(string_path), top_drive)
+    return model, model.apply_to_string(string)
 
 
 @click.command()
@@ -53,7 +57,8 @@ def load_model(params: Path, string_path: Path) -> tuple[Any, Any]:
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Show a progress bar with the ETA.")
 @reports_errors
-def sweep(params: Path, string_path: Path, duration: float, seed: int,
+def sweep(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float]] | None,
+          duration: float, seed: int,
           omega: tuple[float, float, float | None], samples: int, steady_from: float | None,
           threshold: float, out: Path, workers: int | None, scheduler: str | None,
           connect_timeout: float, chunk: int | None, dt: float | str, progress: bool) -> None:
@@ -78,7 +83,7 @@ def sweep(params: Path, string_path: Path, duration: float, seed: int,
     if scheduler and workers is not None:
         raise click.UsageError("--workers sets the local pool; with --scheduler the cluster's "
                                "workers are used: give one or the other")
-    model, string = load_model(params, string_path)
+    model, string = load_model(params, string_path, top_drive)
     config = SweepConfig.from_parameters(model, string, omega_grid(start, stop, step), samples,
                                          duration=duration, steady_from=steady_from,
                                          root_seed=seed, dt=dt)

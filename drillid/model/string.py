@@ -22,6 +22,7 @@ import scipy.linalg
 
 from drillid.data.units import file_number
 from drillid.errors import ConfigError
+from drillid.model.drives import TopDriveSpec
 from drillid.serialize import read_toml
 
 #: Unit of each numeric key of a ``[[sections]]`` table, for messages about wrong values.
@@ -121,6 +122,9 @@ class StringDescription:
         Damping ratio of every mode beyond ``damping_ratios``.
     bit_inertia_kg_m2
         Optional lumped rotary inertia added at the bit node.
+    top_drive
+        The top drive (``[top_drive]`` table; default ``constant``, the paper's clamped top):
+        see :mod:`drillid.model.drives`.
     name
         Label used in reports.
     """
@@ -131,6 +135,7 @@ class StringDescription:
     damping_ratios: tuple[float, ...] = (0.005, 0.03, 0.03)
     damping_ratio_rest: float = 0.005
     bit_inertia_kg_m2: float = 0.0
+    top_drive: TopDriveSpec = TopDriveSpec()
     name: str = "string"
     source: str = field(default="", compare=False)
 
@@ -184,7 +189,7 @@ class StringDescription:
             numbers where a count is expected) and values out of range.
         """
         where = source or "string description"
-        known_top = {"name", "sections", "mesh", "modes", "bit"}
+        known_top = {"name", "sections", "mesh", "modes", "bit", "top_drive"}
         unknown = sorted(set(document) - known_top)
         if unknown:
             raise ConfigError(f"{where}: unknown table(s) {unknown}; known: {sorted(known_top)}")
@@ -248,6 +253,9 @@ class StringDescription:
                 bit.get("inertia_kg_m2", 0.0), f"{where}: [bit] inertia_kg_m2", "kg m^2"
             ),
         }
+        drive_table = _table(document, "top_drive", where)
+        if drive_table:
+            options["top_drive"] = TopDriveSpec.from_table(drive_table, where)
         try:
             return cls(
                 sections=tuple(sections),
@@ -339,21 +347,30 @@ class StringDescription:
 
     def structure_key(self) -> str:
         """A short hash of everything that defines the reduced model."""
-        payload = json.dumps(
-            {
-                "sections": [asdict(s) for s in self.sections],
-                "elements": self.element_counts(),
-                "modes": self.modes,
-                "damping": [self.damping_ratio(i) for i in range(self.modes)],
-                "bit_inertia": self.bit_inertia_kg_m2,
-            },
-            sort_keys=True,
-        )
+        document = {
+            "sections": [asdict(s) for s in self.sections],
+            "elements": self.element_counts(),
+            "modes": self.modes,
+            "damping": [self.damping_ratio(i) for i in range(self.modes)],
+            "bit_inertia": self.bit_inertia_kg_m2,
+        }
+        # Only a drive enters the key, so the clamped string's keys (sweep folders, step
+        # checks) stay those they were before drives existed.
+        if not self.top_drive.clamped:
+            document["top_drive"] = [self.top_drive.name, [list(v) for v in self.top_drive.given]]
+        payload = json.dumps(document, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
     @cached_property
     def reduced(self) -> ReducedModel:
         return ReducedModel.from_string(self)
+
+    def with_top_drive(self, name: str, **values: float) -> StringDescription:
+        """Copy driven by the drive ``name`` with the given parameter values (the rest derived
+        from the string); values of the same drive already set are kept unless given again."""
+        given = dict(self.top_drive.given) if name == self.top_drive.name else {}
+        spec = TopDriveSpec(name, tuple(sorted({**given, **values}.items())))
+        return self.with_options(top_drive=spec)
 
 
 @dataclass(frozen=True)
@@ -384,6 +401,16 @@ class ReducedModel:
         Mode shapes at every free node, shape (n, m).
     positions_m
         Depth of the free nodes (the bit last).
+    top_shape
+        Mode shapes at the first node below the top, ``Phi[0, :]``: the twist of the first
+        element is ``top_shape @ q``.
+    top_element_stiffness_N_m_rad
+        Stiffness G J / h of the first element, whose torque is
+        ``-top_element_stiffness * (top_shape @ q)`` (converges slowly with the number of
+        modes: 2 % low in steady rotation with 10; the torque at the top is better had from the
+        string's momentum balance, see :meth:`drillid.simulate.schemes.Scheme.observer`).
+    string_inertia_kg_m2
+        Rotary inertia of the whole string, ``1^T M 1`` (top node and bit inertia included).
     """
 
     omega_rad_s: np.ndarray
@@ -394,6 +421,9 @@ class ReducedModel:
     all_frequencies_hz: np.ndarray
     shapes: np.ndarray
     positions_m: np.ndarray
+    top_shape: np.ndarray
+    top_element_stiffness_N_m_rad: float
+    string_inertia_kg_m2: float
 
     @classmethod
     def from_string(cls, string: StringDescription) -> ReducedModel:
@@ -422,6 +452,9 @@ class ReducedModel:
             all_frequencies_hz=np.sqrt(eigenvalues) / (2 * math.pi),
             shapes=shapes,
             positions_m=string.node_positions_m()[1:],
+            top_shape=shapes[0, :].copy(),
+            top_element_stiffness_N_m_rad=float(-stiffness[0, 1]),
+            string_inertia_kg_m2=float(np.sum(mass)),
         )
 
     @property

@@ -1,10 +1,11 @@
 /* drillid fixed-step driver.
  *
  * The physics is not here: it lives in the CasADi-generated kernels included below
- * (drillid_start, drillid_predict, drillid_residual, drillid_update), generated from the
- * symbolic law and scheme. This file only loops over time steps, interpolates the inputs,
- * solves the scalar implicit torque equation of every step to tolerance with a safeguarded
- * Newton iteration, and records the output grid.
+ * (drillid_start, drillid_predict, drillid_residual, drillid_update, drillid_observe),
+ * generated from the symbolic law and scheme. This file only loops over time steps,
+ * interpolates the inputs, solves the scalar implicit torque equation of every step to tolerance
+ * with a safeguarded Newton iteration, and records the output grid (the bit's response and what
+ * drillid_observe reports at the top: its speed, the string's torque there, the motor's).
  *
  * The residual R(T) is monotone increasing in T, so a bracket [lo, hi] is kept from the sign of
  * R at every iterate; a Newton step that leaves the bracket (or has a non-positive slope) is
@@ -52,7 +53,9 @@
 #define OUT_TORQUE 3
 #define OUT_ETA 4
 #define OUT_OMEGA 5
-#define OUT_COLUMNS 6
+#define OUT_TOP_TORQUE 6
+#define OUT_MOTOR_TORQUE 7
+#define OUT_COLUMNS 8
 
 typedef struct {
     casadi_int *iw;
@@ -77,6 +80,10 @@ static int workspace_init(workspace *work) {
     if (sz_arg > DRILLID_MAX_ARGS || sz_res > DRILLID_MAX_ARGS) return DRILLID_BAD_ALLOC;
     if (sz_iw > max_iw) max_iw = sz_iw;
     if (sz_w > max_w) max_w = sz_w;
+    drillid_observe_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
+    if (sz_arg > DRILLID_MAX_ARGS || sz_res > DRILLID_MAX_ARGS) return DRILLID_BAD_ALLOC;
+    if (sz_iw > max_iw) max_iw = sz_iw;
+    if (sz_w > max_w) max_w = sz_w;
     work->iw = (casadi_int *)malloc(sizeof(casadi_int) * max_iw);
     work->w = (casadi_real *)malloc(sizeof(casadi_real) * max_w);
     if (!work->iw || !work->w) return DRILLID_BAD_ALLOC;
@@ -86,6 +93,20 @@ static int workspace_init(workspace *work) {
 static void workspace_free(workspace *work) {
     free(work->iw);
     free(work->w);
+}
+
+/* What the top reports at state x with applied bit torque `torque` (drillid_observe): its
+ * speed, the string's torque at the top and the motor's torque, into observed[0..2]. */
+static int observe(const double *x, double torque, const double *z, const double *consts,
+                   workspace *work, double *observed) {
+    const casadi_real *arg[DRILLID_MAX_ARGS];
+    casadi_real *res[DRILLID_MAX_ARGS];
+    arg[0] = x;
+    arg[1] = &torque;
+    arg[2] = z;
+    arg[3] = consts;
+    res[0] = observed;
+    return drillid_observe(arg, res, work->iw, work->w, 0);
 }
 
 /* Linear interpolation of the input rows at time t (clamped at both ends). Column 0 of z is
@@ -275,7 +296,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     double *xhat, *xnext;
     double torque = torque0, torque_before, torque_before2, w_star = 0.0, a_star = 0.0, residual = 0.0;
     double w = 0.0, a = 0.0, tob = 0.0, tob_before;
-    double prev_row[OUT_COLUMNS], row[OUT_COLUMNS];
+    double prev_row[OUT_COLUMNS], row[OUT_COLUMNS], observed[3];
     long n, j = 0, nx;
     int status = DRILLID_OK, converged, evaluations, k;
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
@@ -327,7 +348,10 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     prev_row[OUT_ACCELERATION] = a;
     prev_row[OUT_TORQUE] = tob;
     prev_row[OUT_ETA] = z_prev[1];
-    prev_row[OUT_OMEGA] = z_prev[2];
+    if (observe(x, torque, z_prev, consts, &work, observed)) { status = DRILLID_KERNEL_ERROR; goto done; }
+    prev_row[OUT_OMEGA] = observed[0];
+    prev_row[OUT_TOP_TORQUE] = observed[1];
+    prev_row[OUT_MOTOR_TORQUE] = observed[2];
     /* Output rows at or before t0. */
     while (j < n_out && out_t0 + j * out_dt <= t0 + 1e-9 * dt) {
         memcpy(out + j * OUT_COLUMNS, prev_row, sizeof(prev_row));
@@ -394,7 +418,10 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
         row[OUT_TORQUE] = converged == 2 ? 0.5 * (tob + tob_before) : tob;
         tob_before = tob;
         row[OUT_ETA] = z_next[1];
-        row[OUT_OMEGA] = z_next[2];
+        if (observe(x, torque, z_next, consts, &work, observed)) { status = DRILLID_KERNEL_ERROR; break; }
+        row[OUT_OMEGA] = observed[0];
+        row[OUT_TOP_TORQUE] = observed[1];
+        row[OUT_MOTOR_TORQUE] = observed[2];
         while (j < n_out && out_t0 + j * out_dt <= t + 1e-9 * dt) {
             double tj = out_t0 + j * out_dt;
             double fraction = (tj - prev_row[OUT_TIME]) / dt;

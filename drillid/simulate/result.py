@@ -14,7 +14,7 @@ __all__ = ["OUTPUT_COLUMNS", "SimulationResult"]
 #: Columns of :attr:`SimulationResult.data`, in the order the C driver writes them.
 OUTPUT_COLUMNS = (
     "time_s", "bit_speed_rad_s", "bit_acceleration_rad_s2", "torque_on_bit_Nm", "eta",
-    "top_speed_rad_s",
+    "top_speed_rad_s", "top_torque_Nm", "motor_torque_Nm",
 )
 
 
@@ -25,8 +25,11 @@ class SimulationResult:
     Attributes
     ----------
     data
-        Array of shape (n_out, 6), columns :data:`OUTPUT_COLUMNS`; the torque on bit includes
-        the fluctuation ``(1 + eta)`` and is the resisting torque (positive forwards).
+        Array of shape (n_out, 8), columns :data:`OUTPUT_COLUMNS`; the torque on bit includes
+        the fluctuation ``(1 + eta)`` and is the resisting torque (positive forwards). The top
+        speed is the top's (the set speed for the clamped top), the top torque the torque in
+        the string at the top (what a top-drive sensor reads), the motor torque what the drive
+        applies to the top (with the clamped top, the torque that holds it at the set speed).
     omega
         Nominal top speed [rad/s] (the mean of the top speed when it is a time series).
     scheme, dt_s, wall_s, backend

@@ -29,6 +29,7 @@ from typing import NamedTuple
 import numpy as np
 
 from drillid.errors import ConfigError, IntegratorBlowUpError, SimulationError
+from drillid.model.drives.system import driven_system
 from drillid.model.law import BitRockLaw
 from drillid.model.string import StringDescription
 from drillid.simulate.compiler import CompiledKernels, compile_kernels
@@ -37,6 +38,8 @@ from drillid.simulate.result import OUTPUT_COLUMNS, SimulationResult
 from drillid.simulate.schemes import (
     BASE_INPUTS,
     DEFAULT_SCHEME,
+    DrivenExponentialScheme,
+    ExponentialScheme,
     Kernels,
     Scheme,
     StepLimit,
@@ -165,6 +168,18 @@ class Simulator:
         self.law = law if law is not None else BitRockLaw.named("paper")
         self.scheme_name = scheme
         self.scheme: Scheme = get_scheme(scheme)
+        #: The string with its top drive as one linear system (None: the paper's clamped top).
+        self.driven = driven_system(string)
+        if self.driven is not None:
+            # A top drive couples the string's modes through its controller: only the
+            # exponential scheme propagates the closed loop (exactly).
+            if type(self.scheme) is not ExponentialScheme:
+                raise ConfigError(
+                    f"the {scheme} scheme models the paper's clamped top only; the string's "
+                    f"{string.top_drive.name!r} top drive needs the exponential scheme "
+                    "(--scheme exponential, the default)"
+                )
+            self.scheme = DrivenExponentialScheme(self.driven)
         if not (math.isfinite(output_dt) and output_dt > 0):
             raise ConfigError(f"output_dt must be a positive number of seconds, got {output_dt}")
         self.output_dt = float(output_dt)
@@ -228,6 +243,13 @@ class Simulator:
             )
         other = Simulator(string, self.law, scheme=self.scheme_name, dt=self.dt,
                           output_dt=self.output_dt, rtol=self.rtol, max_iter=self.max_iter)
+        if other.scheme.n_state(string.modes) != self.scheme.n_state(self.string.modes):
+            raise ConfigError(
+                "with_string keeps the kernels of this string's top drive "
+                f"({self.string.top_drive.name}); the new string's "
+                f"({string.top_drive.name}) has another number of states: build a new "
+                "Simulator instead"
+            )
         for name in ("kernels", "compiled"):
             if name in self.__dict__:
                 other.__dict__[name] = self.__dict__[name]
@@ -289,7 +311,9 @@ class Simulator:
                                     input_dt)
         x0 = np.zeros(self.kernels.n_state)
         model = self.string.reduced
-        if state is None:
+        if state is None and self.driven is not None:
+            x0[:] = self.driven.initial_state(float(inputs[0, 1]), model)
+        elif state is None:
             x0[: 2 * model.modes] = model.initial_state(float(inputs[0, 1]))
         else:
             state = np.asarray(state, dtype=float)
@@ -311,7 +335,11 @@ class Simulator:
         wall = time.perf_counter() - started
         stats = self._stats(raw, plan.steps)
         self._raise_for_status(status, stats, plan)
-        mean_omega = float(np.mean(out[:, 5])) if top_speed is not None else float(omega)
+        # The nominal speed is the set speed's mean (column 5 is the top's own speed, which
+        # a drive lets deviate from it).
+        mean_omega = (float(np.mean(out[:, 5])) if top_speed is not None and
+                      self.driven is None else
+                      float(np.mean(inputs[:, 1])) if top_speed is not None else float(omega))
         return SimulationResult(
             data=out, omega=mean_omega, scheme=self.scheme_name, dt_s=self.dt, wall_s=wall,
             backend="compiled", stats=stats,

@@ -26,6 +26,10 @@ that one compiled library serves every string, damping and time step with the sa
 ``predict(x, T_prev, z_prev, z_next, c) -> (xhat, w*, a*)``
 ``residual(T, w*, a*, z, p, c) -> (R, dR/dT, w, a, tob)``
 ``update(xhat, T, z_next, c) -> x_next``
+``observe(x, T, z, c) -> [top speed, top torque, motor torque]``
+    what a top-drive recorder measures at a state: the top's speed, the torque in the string
+    at the top (the first element's) and the torque the motor applies; with the clamped top the
+    speed is Omega and the motor's torque the one that holds the top node at it.
 
 ``z = [t, eta, omega, omega_dot, channels...]`` are the inputs at one instant.
 
@@ -84,12 +88,13 @@ class Kernels:
     predict: ca.Function
     residual: ca.Function
     update: ca.Function
+    observe: ca.Function
     n_state: int
     n_inputs: int
     n_constants: int
 
     def functions(self) -> list[ca.Function]:
-        return [self.start, self.predict, self.residual, self.update]
+        return [self.start, self.predict, self.residual, self.update, self.observe]
 
 
 class Scheme:
@@ -107,15 +112,18 @@ class Scheme:
     step_by_accuracy: ClassVar[bool] = True
 
     # Constants common to every scheme, at the start of c: c_w, c_a, c_a0 (instantaneous),
-    # then omega (m), zeta (m), phi (m), r (m).
+    # then omega (m), zeta (m), phi (m), r (m), and for the observations the string's inertia.
     C_W, C_A, C_A0 = 0, 1, 2
     COMMON = 3
 
     def n_state(self, modes: int) -> int:
         return 2 * modes
 
+    def n_model_constants(self, modes: int) -> int:
+        return 4 * modes + 1
+
     def n_constants(self, modes: int) -> int:
-        return self.COMMON + 4 * modes + self.n_scheme_constants(modes)
+        return self.COMMON + self.n_model_constants(modes) + self.n_scheme_constants(modes)
 
     def n_scheme_constants(self, modes: int) -> int:
         return 0
@@ -128,8 +136,11 @@ class Scheme:
         r = c[base + 3 * modes : base + 4 * modes]
         return omega, zeta, phi, r
 
+    def string_inertia(self, c: ca.SX, modes: int) -> ca.SX:
+        return c[self.COMMON + 4 * modes]
+
     def scheme_constants(self, c: ca.SX, modes: int) -> ca.SX:
-        start = self.COMMON + 4 * modes
+        start = self.COMMON + self.n_model_constants(modes)
         return c[start : start + self.n_scheme_constants(modes)]
 
     # ------------------------------------------------------------------ numeric constants
@@ -145,6 +156,7 @@ class Scheme:
                 model.damping,
                 phi,
                 model.drive_coupling,
+                [model.string_inertia_kg_m2],
                 extra,
             ]
         )
@@ -190,6 +202,29 @@ class Scheme:
         modal = -(omega**2) * q - 2 * zeta * omega * p + r * z[Z_OMEGA_DOT]
         return z[Z_OMEGA_DOT] + ca.dot(phi, modal)
 
+    def start_outputs(self, x: ca.SX, z: ca.SX, c: ca.SX, modes: int) -> tuple[ca.SX, ca.SX]:
+        """(w*, a*) of the instantaneous problem at state ``x`` (``c_w = 0``, ``c_a = c_a0``)."""
+        q, qdot = x[:modes], x[modes : 2 * modes]
+        _, _, phi, _ = self.modal_block(c, modes)
+        return z[Z_OMEGA] + ca.dot(phi, qdot), self.acceleration_star(q, qdot, z, c, modes)
+
+    def observer(self, x: ca.SX, torque: ca.SX, z: ca.SX, c: ca.SX, modes: int) -> ca.SX:
+        """[top speed, top torque, motor torque] at state ``x`` with applied bit torque T.
+
+        The clamped top turns at Omega. The torque it gives the string is the string's
+        momentum balance, ``J_s Omega' - r . q'' - T`` (``J_s`` the whole string's inertia;
+        the rigid rotation's equation of :mod:`drillid.model.drives.system` with the top held):
+        exact in steady rotation, where the first element's twist, truncated to m modes, is
+        2 % low with 10 modes. With no drive inertia the motor's torque is the same.
+        """
+        omega, zeta, phi, r = self.modal_block(c, modes)
+        q, p = x[:modes], x[modes : 2 * modes]
+        modal_acc = (-(omega**2) * q - 2 * zeta * omega * p + phi * torque
+                     + r * z[Z_OMEGA_DOT])
+        top_torque = (self.string_inertia(c, modes) * z[Z_OMEGA_DOT] - ca.dot(r, modal_acc)
+                      - torque)
+        return ca.vertcat(z[Z_OMEGA], top_torque, top_torque)
+
     def kernels(self, law: BitRockLaw, modes: int) -> Kernels:
         """Build the four CasADi functions for ``law`` and ``modes`` elastic modes."""
         nx = self.n_state(modes)
@@ -203,10 +238,7 @@ class Scheme:
         c = ca.SX.sym("c", nc)
         p = ca.SX.sym("p", n_params)
 
-        q, qdot = x[:modes], x[modes : 2 * modes]
-        _, _, phi, _ = self.modal_block(c, modes)
-        w0 = z_next[Z_OMEGA] + ca.dot(phi, qdot)
-        a0 = self.acceleration_star(q, qdot, z_next, c, modes)
+        w0, a0 = self.start_outputs(x, z_next, c, modes)
         start = ca.Function("drillid_start", [x, z_next, c], [w0, a0],
                             ["x", "z", "c"], ["w_star", "a_star"])
 
@@ -233,7 +265,10 @@ class Scheme:
         xnext = self.updater(x, torque, z_next, c, modes)
         update = ca.Function("drillid_update", [x, torque, z_next, c], [xnext],
                              ["xhat", "T", "z_next", "c"], ["x_next"])
-        return Kernels(start, predict, residual, update, nx, nz, nc)
+        observe = ca.Function("drillid_observe", [x, torque, z_next, c],
+                              [self.observer(x, torque, z_next, c, modes)],
+                              ["x", "T", "z", "c"], ["observed"])
+        return Kernels(start, predict, residual, update, observe, nx, nz, nc)
 
 
 class ExponentialScheme(Scheme):
@@ -418,6 +453,123 @@ class LaggedPaperScheme(PaperScheme):
     def updater(self, xhat, torque, z_next, c, modes):
         moved = super().updater(xhat, torque, z_next, c, modes)
         return ca.vertcat(moved, xhat[2 * modes] + c[self.C_A0] * torque)
+
+
+class DrivenExponentialScheme(ExponentialScheme):
+    """The exponential scheme for a string with a top drive: the closed loop propagated exactly.
+
+    The string and its drive form one linear system ``x' = A x + B u``, ``u = [T, Omega']``
+    (:class:`~drillid.model.drives.system.DrivenSystem`), coupled through the drive's
+    controller, so its modes are no longer the string's: the step propagates the whole state
+    with ``E = exp(A dt)`` and the first-order hold of ``u``, exactly as the clamped scheme
+    does mode by mode, and the bit torque stays implicit at the end of the step. One compiled
+    library serves every drive and tuning with the same number of states (the matrices are
+    run-time constants).
+
+    Step limit: the sampling rule of :meth:`Scheme.step_limit` on the fastest mode of the
+    closed loop, ``dt <= pi / max |lambda(A)|``.
+    """
+
+    def __init__(self, system) -> None:
+        self.system = system
+
+    def n_state(self, modes: int) -> int:
+        return self.system.n_state
+
+    def n_model_constants(self, modes: int) -> int:
+        return 0
+
+    def n_scheme_constants(self, modes: int) -> int:
+        n = self.system.n_state
+        # E (n^2), the hold matrices (2 x 2n), then the rows: bit speed, bit acceleration,
+        # top speed, top torque, motor torque (n each) and the input terms of the
+        # acceleration, the top torque and the motor torque (2 each).
+        return n * n + 9 * n + 6
+
+    @staticmethod
+    def hold_matrices(a_matrix: np.ndarray, b_matrix: np.ndarray, dt: float):
+        """E = exp(A dt) and the first-order-hold matrices (Gamma_a, Gamma_b) of the inputs."""
+        n, inputs = b_matrix.shape
+        augmented = np.zeros((n + 2 * inputs, n + 2 * inputs))
+        augmented[:n, :n] = a_matrix * dt
+        augmented[:n, n : n + inputs] = b_matrix * dt
+        augmented[n : n + inputs, n + inputs :] = np.eye(inputs)
+        exponential = scipy.linalg.expm(augmented)
+        gamma_0 = exponential[:n, n : n + inputs]
+        gamma_1 = exponential[:n, n + inputs :]
+        return exponential[:n, :n], gamma_0 - gamma_1, gamma_1
+
+    def constants(self, model: ReducedModel, dt: float) -> np.ndarray:
+        self.check_dt(dt)
+        system = self.system
+        propagator, gamma_a, gamma_b = self.hold_matrices(system.a_matrix, system.b_matrix, dt)
+        speed, _ = system.bit_speed
+        acceleration_x, acceleration_u = system.bit_acceleration
+        c_w = float(speed @ gamma_b[:, 0])
+        c_a = float(acceleration_x @ gamma_b[:, 0] + acceleration_u[0])
+        return np.concatenate([
+            [c_w, c_a, acceleration_u[0]],
+            propagator.ravel(order="F"), gamma_a.ravel(order="F"), gamma_b.ravel(order="F"),
+            speed, acceleration_x, acceleration_u,
+            system.top_speed[0], system.top_torque[0], system.top_torque[1],
+            system.motor_torque[0], system.motor_torque[1],
+        ])
+
+    def step_limit(self, model: ReducedModel) -> StepLimit:
+        """The sampling rule on the fastest oscillation of the closed loop, ``dt <= pi /
+        max Im(lambda)``. A real (non-oscillating) mode, such as a stiff speed loop's fast
+        pole, is propagated exactly and follows the held torque without aliasing: it sets no
+        limit."""
+        frequencies = np.sort(np.abs(self.system.eigenvalues.imag))
+        fastest = float(frequencies[-1])
+        return StepLimit(
+            dt_s=math.pi / fastest, mode=int(np.sum(frequencies > 1e-9) // 2),
+            frequency_hz=fastest / (2 * math.pi),
+            rule="a fixed step must sample every oscillating mode of the string with its drive "
+                 "at least twice per period (dt <= pi / max Im(lambda))",
+        )
+
+    def _blocks(self, c, modes):
+        n = self.system.n_state
+        s = self.scheme_constants(c, modes)
+        offset = 0
+
+        def take(rows, columns=1):
+            nonlocal offset
+            block = s[offset : offset + rows * columns]
+            offset += rows * columns
+            return ca.reshape(block, rows, columns) if columns > 1 else block
+
+        blocks = {"E": take(n, n), "Ga": take(n, 2), "Gb": take(n, 2), "speed": take(n),
+                  "acceleration": take(n), "acceleration_u": take(2), "top_speed": take(n),
+                  "top_torque": take(n), "top_torque_u": take(2), "motor": take(n),
+                  "motor_u": take(2)}
+        return blocks
+
+    def start_outputs(self, x, z, c, modes):
+        b = self._blocks(c, modes)
+        w = z[Z_OMEGA] + ca.dot(b["speed"], x)
+        a = z[Z_OMEGA_DOT] * (1 + b["acceleration_u"][1]) + ca.dot(b["acceleration"], x)
+        return w, a
+
+    def predictor(self, x, t_prev, z_prev, z_next, c, modes):
+        b = self._blocks(c, modes)
+        u_prev = ca.vertcat(t_prev, z_prev[Z_OMEGA_DOT])
+        xhat = ca.mtimes(b["E"], x) + ca.mtimes(b["Ga"], u_prev) + b["Gb"][:, 1] * z_next[
+            Z_OMEGA_DOT]
+        w_star, a_star = self.start_outputs(xhat, z_next, c, modes)
+        return xhat, w_star, a_star
+
+    def updater(self, xhat, torque, z_next, c, modes):
+        return xhat + self._blocks(c, modes)["Gb"][:, 0] * torque
+
+    def observer(self, x, torque, z, c, modes):
+        b = self._blocks(c, modes)
+        motor = (ca.dot(b["motor"], x) + b["motor_u"][0] * torque
+                 + b["motor_u"][1] * z[Z_OMEGA_DOT])
+        top_torque = (ca.dot(b["top_torque"], x) + b["top_torque_u"][0] * torque
+                      + b["top_torque_u"][1] * z[Z_OMEGA_DOT])
+        return ca.vertcat(z[Z_OMEGA] + ca.dot(b["top_speed"], x), top_torque, motor)
 
 
 SCHEMES: dict[str, type[Scheme]] = {

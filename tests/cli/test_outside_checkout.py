@@ -75,6 +75,7 @@ def test_outside_a_checkout_nothing_is_found_although_drillid_is_imported_from_o
 @pytest.mark.parametrize(("arguments", "option"), [
     (["validate", "--quick"], "--out"),
     (["design-report", "--quick", "--workers", "1"], "--out"),
+    (["control-report", "--quick", "--workers", "1"], "--out"),
     (["calibrate-lab-report"], "--report"),
     (["diagnose-lab-report", "--quick"], "--report"),
 ])

@@ -50,6 +50,7 @@ VOCABULARY = {
     "synth": ["--omega", "--out"],
     "validate": ["--string", "--params", "--out"],
     "design-report": ["--string", "--params", "--out"],
+    "control-report": ["--out"],
     "bench": ["--json", "--out"],
     "calibrate-lab-report": ["--report"],
     "diagnose-lab-report": ["--report"],

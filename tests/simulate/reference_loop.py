@@ -136,7 +136,8 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
         raw[4] = 0.0
         return LoopOutput(out, raw, STATUS_NONFINITE_LAW)
     torque_before = torque_before2 = torque  # no history yet: start from the torque itself
-    previous = np.array([0.0, w, a, tob, z_prev[1], z_prev[2]])
+    observed = np.asarray(kernels.observe(x, torque, z_prev, c)).ravel()
+    previous = np.array([0.0, w, a, tob, z_prev[1], *observed])
     j = 0
     while j < plan.output_rows and j * plan.output_dt <= 1e-9 * plan.dt:
         out[j] = previous
@@ -167,7 +168,8 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
             break
         recorded = 0.5 * (tob + tob_before) if converged == 2 else tob
         tob_before = tob
-        row = np.array([t, w, a, recorded, z_next[1], z_next[2]])
+        observed = np.asarray(kernels.observe(x, torque, z_next, c)).ravel()
+        row = np.array([t, w, a, recorded, z_next[1], *observed])
         while j < plan.output_rows and j * plan.output_dt <= t + 1e-9 * plan.dt:
             fraction = (j * plan.output_dt - previous[0]) / plan.dt
             out[j] = previous + fraction * (row - previous)

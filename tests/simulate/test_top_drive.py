@@ -1,0 +1,116 @@
+"""Simulations with a top drive: the stiff limit, what the top reports, impedance matching."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from drillid.cli.main import cli
+from drillid.errors import ConfigError
+from drillid.model.drives.system import string_properties
+from drillid.model.law import BitRockLaw
+from drillid.model.string import StringDescription
+from drillid.resources import FIELD_STRING, resource_path
+from drillid.simulate.runner import Simulator
+from tests.simulate.test_driver import both
+
+
+@pytest.fixture(scope="module")
+def field() -> StringDescription:
+    return StringDescription.from_toml(resource_path(FIELD_STRING))
+
+
+@pytest.fixture(scope="module")
+def clamped_run(field):
+    return Simulator(field).run(12.6, 2000.0)
+
+
+def stiff_pi(field: StringDescription, gain_per_impedance: float) -> StringDescription:
+    properties = string_properties(field)
+    kp = gain_per_impedance * properties.impedance_N_m_s_rad
+    return field.with_top_drive("pi", kp_N_m_s_rad=kp,
+                                ki_N_m_rad=0.2 * properties.first_frequency_rad_s * kp)
+
+
+def test_a_stiff_pi_drive_reproduces_the_constant_speed_response(field, clamped_run):
+    clamped = clamped_run.metrics()
+    errors = []
+    for gain in (300.0, 1000.0):
+        driven = Simulator(stiff_pi(field, gain)).run(12.6, 2000.0).metrics()
+        assert driven.gamma == pytest.approx(clamped.gamma, rel=0.01)
+        assert driven.period_s == pytest.approx(clamped.period_s, rel=0.01)
+        errors.append(abs(driven.gamma / clamped.gamma - 1))
+    # The clamped top is the limit: the gap closes like 1 / kp (reflection -1 + 2 Z / kp).
+    assert errors[1] < errors[0] / 2.5
+    assert clamped.gamma == pytest.approx(1.007, abs=0.002)  # the paper's case sticks and slips
+
+
+def test_the_top_reports_its_speed_and_the_torques_that_balance_the_bit(field, clamped_run):
+    # Clamped: the top turns at Omega; over the steady state the torque it gives the string
+    # balances the torque on bit (the string's angular momentum is periodic).
+    frame = clamped_run.frame()
+    steady = frame[frame["time_s"] >= 1000.0]
+    assert np.all(steady["top_speed_rad_s"] == 12.6)
+    assert steady["top_torque_Nm"].mean() == pytest.approx(steady["torque_on_bit_Nm"].mean(),
+                                                           rel=2e-3)
+    # A matched drive in steady rotation: every torque equals the law's at the set speed.
+    matched = field.with_top_drive("pi", kp_N_m_s_rad=465.0, ki_N_m_rad=10.0)
+    last = Simulator(matched).run(12.6, 2000.0).frame().iloc[-1]
+    expected = float(BitRockLaw.named("paper").evaluate([12.6])[0])  # 12 440 N m
+    assert last["top_speed_rad_s"] == pytest.approx(12.6, abs=1e-6)
+    for column in ("top_torque_Nm", "motor_torque_Nm"):
+        assert last[column] == pytest.approx(last["torque_on_bit_Nm"], rel=1e-6)
+    assert last["torque_on_bit_Nm"] == pytest.approx(expected, rel=1e-6)
+
+
+def test_impedance_matching_removes_the_stick_slip_of_the_printed_law(field, clamped_run):
+    """The issue's independent check (free top, 1000 kg m^2, c (Omega - w_top) plus a slow
+    integral, printed law, 12.6 rad/s): c = 465 N m s/rad leaves no oscillation, against
+    gamma 1.007 with the clamped top."""
+    assert clamped_run.metrics().gamma > 1.0
+    for drive in (field.with_top_drive("pi", kp_N_m_s_rad=465.0, ki_N_m_rad=10.0),
+                  field.with_top_drive("ztorque"), field.with_top_drive("softtorque")):
+        metrics = Simulator(drive).run(12.6, 2000.0).metrics()
+        assert metrics.gamma < 0.01, drive.top_drive
+
+
+def test_a_driven_run_agrees_step_for_step_with_the_transcription(field, monkeypatch):
+    simulator = Simulator(field.with_top_drive("softtorque", kp_N_m_s_rad=2000.0))
+    compiled, transcribed = both(simulator, lambda s: s.run(12.6, 20.0), monkeypatch)
+    assert np.ptp(compiled.frame()["top_speed_rad_s"]) > 0.1  # the top moves
+    np.testing.assert_allclose(compiled.data, transcribed.data, rtol=1e-9, atol=1e-8)
+    for key in ("residual_evaluations", "max_evaluations_in_step", "failed_steps", "steps"):
+        assert compiled.stats[key] == transcribed.stats[key], key
+
+
+def test_only_the_exponential_scheme_takes_a_drive(field):
+    with pytest.raises(ConfigError, match="needs the exponential scheme"):
+        Simulator(field.with_top_drive("pi"), scheme="paper")
+
+
+def test_simulate_takes_a_top_drive_and_reports_it(tmp_path):
+    summary_path = tmp_path / "run.json"
+    result = CliRunner().invoke(cli, ["simulate", "--omega", "12.6", "--duration", "300",
+                                      "--top-drive", "pi:kp_N_m_s_rad=465,ki_N_m_rad=10",
+                                      "--json", str(summary_path)])
+    assert result.exit_code == 0, result.output
+    assert "top drive pi: inertia_kg_m2 = 1000 (default), kp_N_m_s_rad = 465," in result.output
+    drive = json.loads(summary_path.read_text())["top_drive"]
+    assert drive["name"] == "pi" and drive["given"] == ["ki_N_m_rad", "kp_N_m_s_rad"]
+    assert drive["values"]["inertia_kg_m2"] == 1000.0
+
+
+@pytest.mark.parametrize(("option", "message"), [
+    ("fast", "unknown top drive 'fast'"),
+    ("pi:kp=3", "has no parameter 'kp'"),
+    ("pi:kp_N_m_s_rad", "--top-drive"),
+    ("softtorque:kp_N_m_s_rad=0", "makes the string unstable"),
+])
+def test_a_bad_top_drive_option_is_refused_with_its_reason(option, message):
+    result = CliRunner().invoke(cli, ["simulate", "--omega", "12.6", "--duration", "10",
+                                      "--top-drive", option])
+    assert result.exit_code != 0
+    assert message in result.output
