@@ -158,31 +158,34 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
               show_default=True, help="Lowest speed, or the largest Omega x WOB scale.")
 @click.option("--samples", type=int, default=30, show_default=True,
               help="Realizations per design point.")
-@click.option("--grid", default="6x4", show_default=True, help="Design grid NOMEGAxNSCALE.")
+@click.option("--vars", "variables", default="omega,wob_scale", show_default=True,
+              help="Design variables: omega first, then wob_scale and/or parameters of the "
+                   "--top-drive (e.g. omega,kp_N_m_s_rad,ki_N_m_rad).")
+@click.option("--bounds", default=None, metavar="NAME=LOW:HIGH,...",
+              help="Bounds of the top-drive parameters among --vars, the settings a driller "
+                   "could choose (e.g. kp_N_m_s_rad=100:5000).")
+@click.option("--grid", default=None,
+              help="Design-grid levels per variable, NxMx... in the order of --vars "
+                   "(default 6x4 for omega,wob_scale, 5 then 4 per variable otherwise).")
 @reports_errors
 def robust_design(params: Path, string_path: Path,
                   top_drive: tuple[str, dict[str, float]] | None, duration: float, seed: int,
                   threshold: float, risk: float, confidence: float, workers: int | None,
                   scheduler: str | None, json_path: Path | None, report_dir: Path | None,
                   omega: tuple[float, float, None], wob_scale: tuple[float, float],
-                  gamma_max: float, objective: str, samples: int, grid: str) -> None:
-    """Optimise (Omega, WOB scale) on a surrogate with Ipopt, under risk and mean-gamma bounds."""
+                  gamma_max: float, objective: str, samples: int, variables: str,
+                  bounds: str | None, grid: str | None) -> None:
+    """Optimise Omega with other design variables (a WOB scale, the top drive's gains) on a
+    surrogate with Ipopt, under risk and mean-gamma bounds, and verify the answer."""
     from drillid.design.design_vector import DesignVectorStudy
 
-    omega_low, omega_high, _ = omega
-    scale_low, scale_high = wob_scale
-    try:
-        shape = tuple(int(v) for v in grid.lower().split("x"))
-        assert len(shape) == 2
-    except (ValueError, AssertionError):
-        raise click.BadParameter(f"--grid must look like 6x4, got {grid!r}") from None
     sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler,
                                  top_drive=top_drive)
     try:
-        study = DesignVectorStudy(omega_range=(omega_low, omega_high),
-                                  scale_range=(scale_low, scale_high), threshold=threshold,
-                                  risk=risk, confidence=confidence, gamma_max=gamma_max,
-                                  grid=shape, samples=samples, objective=objective)
+        design = _design_variables(variables, bounds, grid, omega, wob_scale, sampler.string)
+        study = DesignVectorStudy(threshold=threshold, risk=risk, confidence=confidence,
+                                  gamma_max=gamma_max, samples=samples, objective=objective,
+                                  variables=design)
         study.fit(sampler, progress=lambda message: click.echo(message, err=True))
     finally:
         executor.close()
@@ -199,6 +202,50 @@ def robust_design(params: Path, string_path: Path,
         click.echo(f"verified with {verification['samples']} fresh realizations: "
                    f"{verification['severe']} severe, P <= {verification['p_high']:.3f}, "
                    f"mean gamma {verification['gamma_mean']:.3f}")
+
+
+def _design_variables(variables: str, bounds: str | None, grid: str | None,
+                      omega: tuple[float, float, None], wob_scale: tuple[float, float],
+                      string: Any) -> tuple[Any, ...]:
+    """The ``--vars``, ``--bounds`` and ``--grid`` of robust-design as design variables."""
+    from drillid.design.design_vector import SPEED, WOB_SCALE, DesignVariable
+
+    names = [name.strip() for name in variables.split(",") if name.strip()]
+    if not names or names[0] != SPEED:
+        raise click.BadParameter(f"{variables!r}: the first design variable must be {SPEED}",
+                                 param_hint="--vars")
+    ranges: dict[str, tuple[float, float]] = {SPEED: omega[:2], WOB_SCALE: wob_scale}
+    for item in filter(None, (part.strip() for part in (bounds or "").split(","))):
+        name, equals, interval = item.partition("=")
+        if not equals:
+            raise click.BadParameter(f"{item!r}: give NAME=LOW:HIGH", param_hint="--bounds")
+        ranges[name.strip()] = _interval(interval, "--bounds")
+    drive_names = [name for name in names if name not in (SPEED, WOB_SCALE)]
+    known = [parameter.name for parameter in string.top_drive.drive.parameters]
+    for name in drive_names:
+        if name not in known:
+            raise click.BadParameter(
+                f"{name!r} is neither omega, wob_scale nor a parameter of the "
+                f"{string.top_drive.name} top drive"
+                + (f" ({', '.join(known)})" if known else " (give one with --top-drive)"),
+                param_hint="--vars")
+        if name not in ranges:
+            raise click.BadParameter(f"the drive parameter {name} needs its bounds: "
+                                     f"--bounds {name}=LOW:HIGH", param_hint="--bounds")
+    if grid is None:
+        levels = [6, 4] if names == [SPEED, WOB_SCALE] else [5] + [4] * (len(names) - 1)
+    else:
+        try:
+            levels = [int(v) for v in grid.lower().split("x")]
+        except ValueError:
+            levels = []
+        if len(levels) != len(names):
+            raise click.BadParameter(
+                f"--grid must look like 6x4, one level count per variable of --vars "
+                f"({len(names)}: e.g. {'x'.join(['5'] * len(names))}), got {grid!r}",
+                param_hint="--grid")
+    return tuple(DesignVariable(name, *ranges[name], count)
+                 for name, count in zip(names, levels, strict=True))
 
 
 def _interval(text: str | None, name: str) -> tuple[float, float] | None:

@@ -1,8 +1,10 @@
-"""Robust design over several variables: top speed and a weight-on-bit scale.
+"""Robust design over several variables: top speed, a weight-on-bit scale, controller gains.
 
-Design vector x = (Omega, s), where ``s`` scales the law's ``b0`` (the torque level grows with
-the weight on bit: Detournay & Defourny's drag-bit model makes the torque proportional to WOB at
-a given depth of cut). Problem:
+Design vector x = (Omega, s) by default, where ``s`` scales the law's ``b0`` (the torque level
+grows with the weight on bit: Detournay & Defourny's drag-bit model makes the torque
+proportional to WOB at a given depth of cut). Any parameter of the string's top drive
+(:mod:`drillid.model.drives`, e.g. ``kp_N_m_s_rad``) can be a design variable too: the
+cheapest remedy a driller has is a controller setting. Problem:
 
     minimise    Omega                    (objective "min-omega", the lowest safe speed)
     or maximise Omega * s                (objective "max-rop", a rate-of-penetration proxy:
@@ -21,6 +23,7 @@ the optimum. The result names the active constraints (multiplier or slack test).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from dataclasses import dataclass, field
@@ -40,21 +43,64 @@ IPOPT_OPTIONS = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                  "ipopt.max_iter": 500}
 
 
-def _features(omega, scale, centre, half):
+#: Design variables that are not a drive parameter: the top speed and the WOB scale on b0.
+SPEED, WOB_SCALE = "omega", "wob_scale"
+#: Most Ipopt starts on the surrogate (a grid of 3 levels per variable, thinned beyond it).
+MAX_STARTS = 27
+
+
+@dataclass(frozen=True)
+class DesignVariable:
+    """One design variable: ``omega``, ``wob_scale`` or a top-drive parameter's name.
+
+    Attributes
+    ----------
+    name
+        The variable.
+    low, high
+        Its bounds (a driller's settings for a gain).
+    levels
+        Grid levels of the surrogate's design points (at least 3 for a quadratic).
+    """
+
+    name: str
+    low: float
+    high: float
+    levels: int = 4
+
+    def check(self) -> None:
+        if not (math.isfinite(self.low) and math.isfinite(self.high) and self.low < self.high):
+            raise DesignError(f"the bounds {self.low}:{self.high} of {self.name} are empty or "
+                              "reversed")
+        if self.name in (SPEED, WOB_SCALE) and self.low <= 0:
+            raise DesignError(f"{self.name} must stay positive, got the lower bound {self.low}")
+        if self.low < 0:
+            raise DesignError(f"the gain {self.name} cannot be negative (lower bound "
+                              f"{self.low}); a driller sets values >= 0")
+        if self.levels < 3:
+            raise DesignError(f"{self.name}: a quadratic surrogate needs at least 3 grid "
+                              f"levels, got {self.levels}")
+
+
+def _features(x, centre, half):
     """Quadratic features in normalised coordinates (works on numbers and CasADi symbols)."""
-    u = (omega - centre[0]) / half[0]
-    v = (scale - centre[1]) / half[1]
-    return [1.0, u, v, u * u, v * v, u * v]
+    u = [(x[k] - centre[k]) / half[k] for k in range(len(centre))]
+    pairs = [u[i] * u[j] for i in range(len(u)) for j in range(i, len(u))]
+    return [1.0, *u, *pairs]
 
 
 @dataclass
 class DesignVectorStudy:
-    """Minimum top speed with a weight-on-bit scale, under a risk and a mean-severity bound.
+    """Minimum top speed with other design variables, under a risk and a mean-severity bound.
 
     Parameters
     ----------
     omega_range, scale_range
-        Bounds of the design variables (rad/s; scale on b0).
+        Bounds of the default design variables (rad/s; scale on b0), with ``grid``.
+    variables
+        The design variables instead (the first must be ``omega``): for instance
+        ``(DesignVariable("omega", 4, 14), DesignVariable("kp_N_m_s_rad", 100, 5000))`` with a
+        string whose ``[top_drive]`` is ``pi``.
     threshold, risk, confidence
         The risk constraint: upper bound of P(gamma > threshold) <= risk at ``confidence``.
     gamma_max
@@ -83,6 +129,7 @@ class DesignVectorStudy:
     verify_samples: int = 100
     ridge: float = 1e-2
     objective: str = "min-omega"
+    variables: tuple[DesignVariable, ...] = ()
     data_: list[dict] = field(default_factory=list, init=False)
 
     def _validate(self) -> None:
@@ -90,6 +137,20 @@ class DesignVectorStudy:
                                   ("scale_range", self.scale_range)):
             if not (math.isfinite(low) and math.isfinite(high) and 0 < low < high):
                 raise DesignError(f"{name} {low}:{high} is empty or reversed")
+        self.variables_ = tuple(self.variables) or (
+            DesignVariable(SPEED, *self.omega_range, self.grid[0]),
+            DesignVariable(WOB_SCALE, *self.scale_range, self.grid[1]))
+        names = [v.name for v in self.variables_]
+        if names[0] != SPEED:
+            raise DesignError(f"the first design variable must be {SPEED} (the objective is "
+                              f"the top speed), got {', '.join(names)}")
+        if len(set(names)) != len(names):
+            raise DesignError(f"a design variable is named twice: {', '.join(names)}")
+        if self.objective == "max-rop" and WOB_SCALE not in names:
+            raise DesignError(f"objective max-rop maximises Omega x {WOB_SCALE}: include "
+                              f"{WOB_SCALE} among the design variables")
+        for variable in self.variables_:
+            variable.check()
         if not 0 < self.risk < 1:
             raise DesignError(f"risk must lie strictly between 0 and 1, got {self.risk}")
         if not self.threshold > 0:
@@ -97,38 +158,56 @@ class DesignVectorStudy:
         if self.objective not in OBJECTIVES:
             raise DesignError(f"objective must be one of {', '.join(OBJECTIVES)}, got "
                               f"{self.objective!r}")
-        if min(self.grid) < 3:
-            raise DesignError("a quadratic surrogate needs at least 3 levels per variable")
+        if self.samples < 1 or self.verify_samples < 1:
+            raise DesignError("samples and verify_samples must be at least 1")
+
+    @property
+    def names(self) -> list[str]:
+        return [variable.name for variable in self.variables_]
+
+    def _gammas(self, sampler, point: np.ndarray, n: int) -> np.ndarray:
+        """Gamma of realizations 0..n-1 at the design ``point`` (common random numbers)."""
+        values = dict(zip(self.names, (float(v) for v in point), strict=True))
+        changes = {}
+        if WOB_SCALE in values:
+            changes["b0"] = sampler.parameters.values["b0"] * values[WOB_SCALE]
+        drive = {name: value for name, value in values.items()
+                 if name not in (SPEED, WOB_SCALE)}
+        if drive:
+            return sampler.gammas(values[SPEED], n, changes, drive=drive)
+        return sampler.gammas(values[SPEED], n, changes)
 
     # ------------------------------------------------------------------ fit
     def fit(self, sampler: CommonRandomSampler, progress=None) -> DesignVectorStudy:
         self._validate()
         say = progress or (lambda message: None)
-        b0 = sampler.parameters.values["b0"]
-        omegas = np.linspace(*self.omega_range, self.grid[0])
-        scales = np.linspace(*self.scale_range, self.grid[1])
+        levels = [np.linspace(v.low, v.high, v.levels) for v in self.variables_]
         self.data_ = []
-        for omega in omegas:
-            for scale in scales:
-                gammas = sampler.gammas(float(omega), self.samples, {"b0": b0 * float(scale)})
-                severe = int(np.sum(~(gammas <= self.threshold)))
-                mean = float(np.nanmean(gammas))
-                self.data_.append({"omega": float(omega), "scale": float(scale),
-                                   "severe": severe, "n": self.samples, "gamma_mean": mean})
-                say(f"design point Omega = {omega:.3g}, s = {scale:.3g}: {severe}/"
-                    f"{self.samples} severe, mean gamma {mean:.3f}")
-        self.centre_ = np.array([np.mean(self.omega_range), np.mean(self.scale_range)])
-        self.half_ = np.array([np.ptp(self.omega_range), np.ptp(self.scale_range)]) / 2
+        for point in itertools.product(*levels):
+            point = np.array(point, dtype=float)
+            gammas = self._gammas(sampler, point, self.samples)
+            severe = int(np.sum(~(gammas <= self.threshold)))
+            mean = float(np.nanmean(gammas))
+            entry = dict(zip(self.names, (float(v) for v in point), strict=True))
+            if WOB_SCALE in entry:
+                entry["scale"] = entry[WOB_SCALE]  # the name earlier results used
+            self.data_.append({**entry, "point": point.tolist(), "severe": severe,
+                               "n": self.samples, "gamma_mean": mean})
+            shown = ", ".join(f"{name} = {value:.4g}" for name, value in
+                              zip(self.names, point, strict=True))
+            say(f"design point {shown}: {severe}/{self.samples} severe, mean gamma {mean:.3f}")
+        self.centre_ = np.array([(v.low + v.high) / 2 for v in self.variables_])
+        self.half_ = np.array([(v.high - v.low) / 2 for v in self.variables_])
         self._fit_logistic()
         self._fit_mean()
         self._optimise()
-        self._verify(sampler, b0)
+        self._verify(sampler)
         self.realizations_ = sampler.computed
         return self
 
     def _design_matrix(self) -> np.ndarray:
-        return np.array([_features(d["omega"], d["scale"], self.centre_, self.half_)
-                         for d in self.data_], dtype=float)
+        return np.array([_features(d["point"], self.centre_, self.half_) for d in self.data_],
+                        dtype=float)
 
     def _fit_logistic(self) -> None:
         features = self._design_matrix()
@@ -157,9 +236,10 @@ class DesignVectorStudy:
         self.mean_rmse_ = float(np.sqrt(np.mean((fitted - means) ** 2)))
 
     # ------------------------------------------------------------------ surrogate
-    def probability_bounds(self, omega: float, scale: float) -> tuple[float, float, float]:
-        """Surrogate P and its two-sided delta-method band (lower, estimate, upper)."""
-        phi = np.array(_features(omega, scale, self.centre_, self.half_))
+    def probability_bounds(self, *x: float) -> tuple[float, float, float]:
+        """Surrogate P and its two-sided delta-method band (lower, estimate, upper) at the
+        design point ``x`` (one value per design variable, in order)."""
+        phi = np.array(_features(x, self.centre_, self.half_))
         linear = float(phi @ self.theta_)
         spread = math.sqrt(max(float(phi @ self.theta_covariance_ @ phi), 0.0))
         z = float(scipy.stats.norm.ppf(self.confidence))
@@ -169,13 +249,14 @@ class DesignVectorStudy:
 
         return expit(linear - z * spread), expit(linear), expit(linear + z * spread)
 
-    def mean_gamma(self, omega: float, scale: float) -> float:
-        phi = np.array(_features(omega, scale, self.centre_, self.half_))
+    def mean_gamma(self, *x: float) -> float:
+        phi = np.array(_features(x, self.centre_, self.half_))
         return float(phi @ self.mean_coefficients_)
 
     def _optimise(self) -> None:
-        x = ca.MX.sym("x", 2)
-        phi = ca.vertcat(*_features(x[0], x[1], self.centre_, self.half_))
+        dimension = len(self.variables_)
+        x = ca.MX.sym("x", dimension)
+        phi = ca.vertcat(*_features([x[k] for k in range(dimension)], self.centre_, self.half_))
         z = float(scipy.stats.norm.ppf(self.confidence))
         linear = ca.dot(phi, ca.DM(self.theta_))
         spread = ca.sqrt(ca.mtimes([phi.T, ca.DM(self.theta_covariance_), phi]) + 1e-12)
@@ -183,22 +264,28 @@ class DesignVectorStudy:
         mean = ca.dot(phi, ca.DM(self.mean_coefficients_))
         risk_logit = math.log(self.risk / (1 - self.risk))
         constraints = ca.vertcat(upper_logit - risk_logit, mean - self.gamma_max)
-        objective = x[0] if self.objective == "min-omega" else -x[0] * x[1]
+        objective = (x[0] if self.objective == "min-omega" else
+                     -x[0] * x[self.names.index(WOB_SCALE)])
         solver = ca.nlpsol("design", "ipopt", {"x": x, "f": objective, "g": constraints},
                            IPOPT_OPTIONS)
-        lbx = [self.omega_range[0], self.scale_range[0]]
-        ubx = [self.omega_range[1], self.scale_range[1]]
+        lbx = [v.low for v in self.variables_]
+        ubx = [v.high for v in self.variables_]
+        # Starts: 4 speeds (3 levels for one variable more, fewer beyond) over the box.
+        per_variable = [4] + [3] * (dimension - 1)
+        starts = list(itertools.product(*(np.linspace(v.low, v.high, k) for v, k in
+                                          zip(self.variables_, per_variable, strict=True))))
+        if len(starts) > MAX_STARTS:
+            starts = starts[:: math.ceil(len(starts) / MAX_STARTS)]
         best = None
-        for start_omega in np.linspace(*self.omega_range, 4):
-            for start_scale in np.linspace(*self.scale_range, 3):
-                solution = solver(x0=[start_omega, start_scale], lbx=lbx, ubx=ubx,
-                                  ubg=[0.0, 0.0], lbg=[-ca.inf, -ca.inf])
-                stats = solver.stats()
-                if not stats["success"]:
-                    continue
-                value = float(solution["f"])
-                if best is None or value < best[0] - 1e-9:
-                    best = (value, solution, stats["return_status"])
+        for start in starts:
+            solution = solver(x0=list(start), lbx=lbx, ubx=ubx,
+                              ubg=[0.0, 0.0], lbg=[-ca.inf, -ca.inf])
+            stats = solver.stats()
+            if not stats["success"]:
+                continue
+            value = float(solution["f"])
+            if best is None or value < best[0] - 1e-9:
+                best = (value, solution, stats["return_status"])
         if best is None:
             self.status_ = "infeasible"
             self.x_ = None
@@ -211,7 +298,8 @@ class DesignVectorStudy:
         _, solution, status = best
         self.status_ = "optimal"
         self.ipopt_status_ = status
-        self.x_ = np.asarray(solution["x"]).ravel()
+        # Ipopt may return a hair outside a bound: project, never report a point off the box.
+        self.x_ = np.clip(np.asarray(solution["x"]).ravel(), lbx, ubx)
         g = np.asarray(solution["g"]).ravel()
         lam_g = np.asarray(solution["lam_g"]).ravel()
         lam_x = np.asarray(solution["lam_x"]).ravel()
@@ -221,30 +309,35 @@ class DesignVectorStudy:
         for k, name in enumerate(names):
             if abs(g[k]) < 1e-5 or abs(lam_g[k]) > 1e-6:
                 active.append(name)
-        for k, (name, bounds) in enumerate((("Omega", self.omega_range),
-                                            ("weight-on-bit scale", self.scale_range))):
-            if abs(self.x_[k] - bounds[0]) < 1e-6 * max(1, abs(bounds[0])):
-                active.append(f"{name} at its lower bound {bounds[0]:g}")
-            elif abs(self.x_[k] - bounds[1]) < 1e-6 * max(1, abs(bounds[1])):
-                active.append(f"{name} at its upper bound {bounds[1]:g}")
+        labels = {SPEED: "Omega", WOB_SCALE: "weight-on-bit scale"}
+        for k, variable in enumerate(self.variables_):
+            name = labels.get(variable.name, variable.name)
+            if abs(self.x_[k] - variable.low) < 1e-6 * max(1, abs(variable.low)):
+                active.append(f"{name} at its lower bound {variable.low:g}")
+            elif abs(self.x_[k] - variable.high) < 1e-6 * max(1, abs(variable.high)):
+                active.append(f"{name} at its upper bound {variable.high:g}")
             elif abs(lam_x[k]) > 1e-6:
                 active.append(f"{name} bound")
         self.active_constraints_ = active
-        self.message_ = (f"Omega = {self.x_[0]:.3f} rad/s with weight-on-bit scale "
-                         f"{self.x_[1]:.3f}; active: {', '.join(active) or 'none'}")
+        others = [f"{labels.get(v.name, v.name)} {value:.4g}" for v, value in
+                  zip(self.variables_[1:], self.x_[1:], strict=True)]
+        self.message_ = (f"Omega = {self.x_[0]:.3f} rad/s with {', '.join(others)}; "
+                         f"active: {', '.join(active) or 'none'}")
 
-    def _verify(self, sampler: CommonRandomSampler, b0: float) -> None:
+    def _verify(self, sampler: CommonRandomSampler) -> None:
         if self.x_ is None:
             self.verification_ = None
             return
-        omega, scale = float(self.x_[0]), float(self.x_[1])
         # Fresh draws: samples beyond those used on the design grid.
         total = self.samples + self.verify_samples
-        gammas = sampler.gammas(omega, total, {"b0": b0 * scale})[self.samples:]
+        gammas = self._gammas(sampler, self.x_, total)[self.samples:]
         severe = int(np.sum(~(gammas <= self.threshold)))
         low, high = one_sided_bounds(severe, len(gammas), self.confidence)
+        design = dict(zip(self.names, (float(v) for v in self.x_), strict=True))
+        if WOB_SCALE in design:
+            design["scale"] = design[WOB_SCALE]
         self.verification_ = {
-            "omega": omega, "scale": scale, "samples": len(gammas), "severe": severe,
+            **design, "samples": len(gammas), "severe": severe,
             "p_hat": severe / len(gammas), "p_low": low, "p_high": high,
             "gamma_mean": float(np.nanmean(gammas)),
             "risk_met": bool(high <= self.risk),
@@ -256,8 +349,8 @@ class DesignVectorStudy:
             "status": self.status_,
             "objective": self.objective,
             "message": self.message_,
-            "design": None if self.x_ is None else {"omega": float(self.x_[0]),
-                                                    "wob_scale": float(self.x_[1])},
+            "design": None if self.x_ is None else dict(
+                zip(self.names, (float(v) for v in self.x_), strict=True)),
             "active_constraints": self.active_constraints_,
             "verification": self.verification_,
             "realizations": self.realizations_,
@@ -266,6 +359,6 @@ class DesignVectorStudy:
                           "design_points": self.data_},
             "constraints": {"threshold": self.threshold, "risk": self.risk,
                             "confidence": self.confidence, "gamma_max": self.gamma_max},
-            "bounds": {"omega": list(self.omega_range), "wob_scale": list(self.scale_range)},
+            "bounds": {v.name: [v.low, v.high] for v in self.variables_},
         }
         return result

@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from drillid.errors import DesignError
+from drillid.errors import ConfigError, DesignError
+from drillid.model.drives.system import driven_system
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.sweep.executors import Executor, SerialExecutor
@@ -75,12 +76,25 @@ class CommonRandomSampler:
         self._specs: dict[tuple, object] = {}
         self._dt: float | None = None
 
-    def _config(self, values: Mapping[str, float], dt: float | str) -> SweepConfig:
+    def _config(self, values: Mapping[str, float], dt: float | str,
+                drive: Mapping[str, float] | None = None) -> SweepConfig:
         psd = self.parameters.psd
         if self.psd_scale != 1.0:
             scaled = {**psd.values, "scale": psd.values.get("scale", 1.0) * self.psd_scale}
             psd = type(psd).from_values(scaled)
-        return SweepConfig(string=self.string, law=self.parameters.law, values=dict(values),
+        string = self.string
+        if drive:
+            if string.top_drive.clamped:
+                raise DesignError(
+                    f"design variables {', '.join(sorted(drive))} are top-drive parameters, "
+                    "but the string's top is clamped (constant): give the drive, e.g. "
+                    "--top-drive pi, or a [top_drive] table in the string file")
+            try:
+                string = string.with_top_drive(string.top_drive.name, **drive)
+                driven_system(string)  # an unstable tuning fails here, naming its values
+            except ConfigError as error:
+                raise DesignError(f"design point {dict(drive)}: {error}") from None
+        return SweepConfig(string=string, law=self.parameters.law, values=dict(values),
                            psd=psd, omegas=[1.0], samples=1, duration=self.duration,
                            root_seed=self.root_seed, step_speeds=self.step_speeds, dt=dt)
 
@@ -91,24 +105,27 @@ class CommonRandomSampler:
             self._dt = float(self._config(self.parameters.values, "auto").dt)
         return self._dt
 
-    def _spec(self, changes: Mapping[str, float]):
-        key = tuple(sorted(changes.items()))
+    def _spec(self, changes: Mapping[str, float], drive: Mapping[str, float] | None = None):
+        key = (tuple(sorted(changes.items())), tuple(sorted((drive or {}).items())))
         if key not in self._specs:
             values = {**self.parameters.values, **changes}
-            self._specs[key] = self._config(values, self._step()).simulation_spec()
+            self._specs[key] = self._config(values, self._step(), drive).simulation_spec()
         return self._specs[key]
 
-    def gammas(self, omega: float, n: int, changes: Mapping[str, float] | None = None
-               ) -> np.ndarray:
+    def gammas(self, omega: float, n: int, changes: Mapping[str, float] | None = None,
+               drive: Mapping[str, float] | None = None) -> np.ndarray:
         """Gamma of realizations 0..n-1 at top speed ``omega`` (NaN for a failed run).
 
-        ``changes`` overrides law parameter values (another design variable).
+        ``changes`` overrides law parameter values, ``drive`` the string's top-drive
+        parameters (other design variables).
         """
         changes = dict(changes or {})
-        key = (round(float(omega), 9), tuple(sorted(changes.items())))
+        drive = dict(drive or {})
+        key = (round(float(omega), 9), tuple(sorted(changes.items())),
+               tuple(sorted(drive.items())))
         have = self._cache.setdefault(key, [])
         if len(have) < n:
-            spec = self._spec(changes)
+            spec = self._spec(changes, drive)
             missing = list(range(len(have), n))
             tasks = [Task(k, tuple((0, float(omega), j) for j in missing[s:s + TASK_SIZE]))
                      for k, s in enumerate(range(0, len(missing), TASK_SIZE))]

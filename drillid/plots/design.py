@@ -46,26 +46,35 @@ def risk_curve(result: dict, path: str | Path) -> Path:
 
 
 def design_map(study, path: str | Path) -> Path:
-    """Surrogate P over (Omega, WOB scale) with the design points and the optimum."""
+    """Surrogate P over the first two design variables (Omega and the next; any others held
+    at the optimum, or the box's centre without one), with the design points and the optimum."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    omegas = np.linspace(*study.omega_range, 80)
-    scales = np.linspace(*study.scale_range, 60)
-    upper = np.array([[study.probability_bounds(w, s)[2] for w in omegas] for s in scales])
+    first, second = study.variables_[0], study.variables_[1]
+    held = study.x_ if study.x_ is not None else study.centre_
+    omegas = np.linspace(first.low, first.high, 80)
+    seconds = np.linspace(second.low, second.high, 60)
+
+    def point(w, v):
+        return (w, v, *held[2:])
+
+    upper = np.array([[study.probability_bounds(*point(w, v))[2] for w in omegas]
+                      for v in seconds])
     figure, axis = plt.subplots(figsize=(6.5, 4.5))
-    mesh = axis.pcolormesh(omegas, scales, upper, shading="auto", cmap="RdYlGn_r", vmin=0,
+    mesh = axis.pcolormesh(omegas, seconds, upper, shading="auto", cmap="RdYlGn_r", vmin=0,
                            vmax=1)
     figure.colorbar(mesh, ax=axis, label="upper bound of P(gamma > threshold)")
-    axis.contour(omegas, scales, upper, levels=[study.risk], colors="k", linewidths=1.2)
-    mean = np.array([[study.mean_gamma(w, s) for w in omegas] for s in scales])
-    axis.contour(omegas, scales, mean, levels=[study.gamma_max], colors="tab:blue",
+    axis.contour(omegas, seconds, upper, levels=[study.risk], colors="k", linewidths=1.2)
+    mean = np.array([[study.mean_gamma(*point(w, v)) for w in omegas] for v in seconds])
+    axis.contour(omegas, seconds, mean, levels=[study.gamma_max], colors="tab:blue",
                  linestyles="--", linewidths=1.0)
-    axis.scatter([d["omega"] for d in study.data_], [d["scale"] for d in study.data_],
+    axis.scatter([d["point"][0] for d in study.data_], [d["point"][1] for d in study.data_],
                  c="k", s=8, label="design points")
     if study.x_ is not None:
         axis.scatter([study.x_[0]], [study.x_[1]], marker="*", s=160, c="tab:blue",
                      edgecolor="w", label="optimum")
-    axis.set(xlabel="top speed Omega [rad/s]", ylabel="weight-on-bit scale on b0",
+    label = "weight-on-bit scale on b0" if second.name == "wob_scale" else second.name
+    axis.set(xlabel="top speed Omega [rad/s]", ylabel=label,
              title=f"risk bound (black: = {study.risk:g}; blue dashed: mean gamma = "
                    f"{study.gamma_max:g})")
     axis.legend(fontsize=7, loc="upper right")

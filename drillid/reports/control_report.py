@@ -280,8 +280,10 @@ def _page(quick, plan, properties, values, at_first_mode, slopes, steps, gammas,
         "- The drives are linear: no motor torque or power limit, no speed-loop saturation. "
         "The tables above give the motor torque each drive asks for; a real drive whose limit "
         "is below it will not deliver the absorption.",
-        "- The controller gains are the defaults derived from the string, not optimised; "
-        "`robust-design` over the gains is not implemented yet (issue 14, item 4).",
+        "- The controller gains are the defaults derived from the string, not optimised "
+        "here: `drillid robust-design --top-drive NAME --vars omega,GAIN,... --bounds "
+        "GAIN=LOW:HIGH` optimises the speed and the gains under the risk constraint "
+        "(docs/top_drive.md).",
         "- The softtorque drive feeds back the first element's torque (an approximation of "
         "order h omega / c of the torque at the top, 1 % at 10 rad/s on a 2.5-m mesh, see "
         "tests/model/test_drives.py).",
