@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import shlex
 import sys
+import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -61,12 +62,15 @@ def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
 
 @click.command()
 @click.argument("data", type=click.Path(dir_okay=False, path_type=Path), required=False)
-@click.option("--level", type=click.Choice(["law", "cycles"]), default="law", show_default=True,
+@click.option("--level", type=click.Choice(["law", "cycles", "drive"]), default="law",
+              show_default=True,
               help="'law': the law against the measured torque on slip samples. 'cycles': "
                    "then the chosen parameters (--free) so that the string simulated at the "
                    "record's top speed reproduces its stick-slip cycles (period, stick, slip, "
                    "gamma, torques), jointly with the slip samples' torque curve; needs "
-                   "--string.")
+                   "--string. 'drive': the top drive's PI gains and inertia from the record's "
+                   "top speed and top torque; --out is then the string file (--string, default "
+                   "the shipped one) with the fitted [top_drive] table.")
 @click.option("--targets", "targets_path", type=click.Path(dir_okay=False, path_type=Path),
               default=None,
               help="Cycle statistics TOML (values, uncertainties, sources) to fit instead of "
@@ -144,6 +148,9 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
         target=target, uncertainty=uncertainty, fixed=_parse_fixed(fix), starts=starts,
         min_cycles=min_cycles, smoothing=smoothing,
     )
+    if level == "drive":
+        _calibrate_drive(data, columns, window, resample_hz, string_path, out, json_path)
+        return
     if level == "cycles":
         _calibrate_cycles(data, targets_path, free_text, start_path, omega, record_smoothing,
                           cycle_starts, search_range, duration, string_path, out, json_path,
@@ -168,6 +175,49 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
         click.echo(f"warning: {warning}")
     if result["psd_error"]:
         click.echo(f"PSD fit skipped: {result['psd_error']}")
+
+
+def _calibrate_drive(data: Path | None, columns: str | None,
+                     window: tuple[float, float] | None, resample_hz: float | None,
+                     string_path: Path | None, out: Path, json_path: Path | None) -> None:
+    """``--level drive``: the PI drive fitted to the top speed and torque, as a string file."""
+    from drillid.cli.common import DEFAULT_STRING
+    from drillid.data.load import load_measurements
+    from drillid.errors import DataError
+    from drillid.identify.drivefit import TopDriveFit
+    from drillid.model.string import StringDescription
+
+    if data is None:
+        raise ConfigError("missing DATA: --level drive fits the record's top speed and top "
+                          "torque; name the measurement file")
+    source = string_path or DEFAULT_STRING
+    string = StringDescription.from_toml(source)
+    if not string.top_drive.clamped or "[top_drive]" in Path(source).read_text():
+        raise ConfigError(f"{source} already has a [top_drive] table: give a string file "
+                          "without one (the fitted drive is added to it)")
+    # No stick-slip cycles are needed: the drive is fitted on every sample.
+    measurements = load_measurements(data, columns, min_cycles=0, time_window=window,
+                                     resample_hz=resample_hz, nan_policy="mask")
+    keep = measurements.valid_for("top_speed_rad_s", "top_torque_Nm")
+    if not keep.all():
+        raise DataError(
+            f"{int((~keep).sum())} samples of the top speed or top torque are masked "
+            f"({', '.join(sorted(measurements.summary()['flags']))}); the drive fit integrates "
+            "the speed, so it needs a contiguous record: choose a clean --window")
+    fit = TopDriveFit().fit(measurements.frame)
+    text = Path(source).read_text().rstrip() + (
+        f"\n\n# Fitted by {_command_line()} on {Path(data).name}: {fit.describe()}\n"
+        + fit.table())
+    StringDescription.from_dict(tomllib.loads(text), source=str(out))  # the file reads back
+    write_text_atomic(out, text)
+    if json_path is not None:
+        write_json(json_path, {
+            "top_drive": {"name": "pi", "values": fit.params_, "std_errors": fit.std_errors_,
+                          "set_speed_rad_s": fit.set_speed_, "r_squared": fit.r_squared_,
+                          "residual_rms_Nm": fit.residual_rms_Nm_, "at_bound": fit.at_bound_},
+            "data": str(data), "string": str(source)})
+    click.echo(fit.describe())
+    click.echo(f"wrote {out}")
 
 
 def _command_line() -> str:

@@ -307,7 +307,9 @@ def report_option(help: str = "Folder for figures and pages.", *, required: bool
         "callback": _checked(check_output_folder),
     }
     # With old spellings the requirement is checked after they are resolved (renamed_option).
-    option = click.option("--report", "report_dir", default=default,
+    # An explicit default of None would satisfy `required` (click 8.5 counts it as given).
+    given_default = {"default": default} if default is not None else {}
+    option = click.option("--report", "report_dir", **given_default,
                           show_default=default is not None,
                           required=required and not aliases,
                           help=help + (" [required]" if required and aliases else ""),
@@ -317,7 +319,9 @@ def report_option(help: str = "Folder for figures and pages.", *, required: bool
 
 def json_option(help: str = "Write a JSON summary here.", *, required: bool = False) -> Callable:
     """The ``--json FILE`` option (passed as ``json_path``)."""
-    return click.option("--json", "json_path", required=required, default=None,
+    # No explicit default: click 8.5 counts an explicit None as given, and `required` would
+    # pass unseen (an omitted default is None all the same).
+    return click.option("--json", "json_path", required=required,
                         type=click.Path(dir_okay=False, path_type=Path),
                         callback=_checked(check_output_file), help=help)
 
@@ -329,7 +333,7 @@ def out_file_option(help: str, *, required: bool = False, aliases: Sequence[str]
         "type": click.Path(dir_okay=False, path_type=Path),
         "callback": _checked(check_output_file),
     }
-    option = click.option("--out", "out", default=None, required=required and not aliases,
+    option = click.option("--out", "out", required=required and not aliases,
                           help=help, **attributes)
     return _with_aliases(option, aliases, "--out", "out", required, attributes)
 

@@ -137,6 +137,10 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
                        f"{cycles['mean_abs_relative_error_without']:.1%} with the model's "
                        f"drive, {cycles['mean_abs_relative_error_with']:.1%} with "
                        f"{c['effect']}")
+        drive_fit = c.get("dynamic", {}).get("drive_fit")
+        if drive_fit:
+            click.echo("    " + (drive_fit["description"] if drive_fit["fitted"] else
+                                 f"drive fit not possible: {drive_fit['reason']}"))
         for channel, line in c.get("dynamic", {}).get("spectral_lines", {}).items():
             # The spectral test can find an oscillating drive the slow-speed score misses.
             if line["found"]:

@@ -480,6 +480,10 @@ class Diagnosis:
             text += (f" Cycle statistics (string level, reported, not a test): mean error "
                      f"{cycles['mean_abs_relative_error_without']:.1%} with the model's drive, "
                      f"{cycles['mean_abs_relative_error_with']:.1%} with {name}.")
+        drive_fit = details.get("drive_fit")
+        if drive_fit and drive_fit["fitted"]:
+            text += (f" From the top speed and top torque, {drive_fit['description']}: a "
+                     "[top_drive] table with these values models it.")
         text += " The law-level error is unchanged: the effect acts on the string's drive."
         if not result["identifiable"]:
             text += " Not identifiable from these data: " + "; ".join(result["reasons"]) + "."

@@ -47,6 +47,13 @@ its frequency, amplitude and F statistic are reported, with the bit-speed residu
 the same frequency (measured minus simulated with the model's drive: F and amplitude there,
 one frequency, so uncorrected), which says whether the bit follows the drive's oscillation.
 
+The drive itself
+----------------
+With a top torque channel as well as the top speed, the drive is identified from its own
+boundary (:class:`drillid.identify.drivefit.TopDriveFit`): ``details["drive_fit"]`` says "the
+drive is a PI with these gains" (or why the fit could not run), which a string file's
+``[top_drive]`` table then reproduces in simulations instead of the measured top speed.
+
 Identifiability
 ---------------
 An effect that changes the simulated slow speed by less than :data:`INERT_FRACTION` of Omega
@@ -71,7 +78,8 @@ from drillid.data.load import Measurements
 from drillid.data.preprocess import stick_threshold
 from drillid.diagnose.crossval import IMPROVEMENT_THRESHOLD, significance
 from drillid.diagnose.spectral import FALSE_ALARM, detect_line, harmonic_f_test, refine_peak
-from drillid.errors import ConfigError, DataError
+from drillid.errors import ConfigError, DataError, FitError
+from drillid.identify.drivefit import TopDriveFit
 from drillid.model.effects import get_effect
 from drillid.model.law import BitRockLaw
 
@@ -392,6 +400,19 @@ def _cycle_scores(frame: pd.DataFrame, time: np.ndarray,
     return scores
 
 
+def identify_drive(frame: pd.DataFrame) -> dict[str, Any] | None:
+    """The record's top drive fitted as a PI (None without top speed and top torque)."""
+    if not {"top_speed_rad_s", "top_torque_Nm"} <= set(frame.columns):
+        return None
+    try:
+        fit = TopDriveFit().fit(frame)
+    except (DataError, FitError) as error:
+        return {"fitted": False, "reason": str(error)}
+    return {"fitted": True, "description": fit.describe(), "values": fit.params_,
+            "std_errors": fit.std_errors_, "set_speed_rad_s": fit.set_speed_,
+            "r_squared": fit.r_squared_, "top_drive_table": fit.table()}
+
+
 def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitRockLaw,
                          values: Mapping[str, float], string: Any,
                          blocks: Sequence[tuple[float, float]],
@@ -481,6 +502,7 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
             f"{INERT_FRACTION:.1%} of Omega, and its channels carry no line: it does nothing "
             "on these data")
     cycles = _cycle_scores(frame, time, {"without": without, "with": with_effect})
+    drive_fit = identify_drive(frame)
     logger.info("dynamic %s: slow-speed improvement %.3g (significant %s); line test %s",
                 name, rule["improvement"], rule["significant"],
                 "; ".join(line["reason"] for line in lines.values()) or "not applicable")
@@ -503,6 +525,7 @@ def score_dynamic_effect(name: str, data: Measurements | pd.DataFrame, law: BitR
             "stick_slip_frequency_hz": stick_slip_hz,
             "spectral_lines": lines,
             "cycle_statistics": cycles,
+            "drive_fit": drive_fit,
         },
         "series": {"time": time, **slow},
     }

@@ -114,3 +114,19 @@ def test_a_bad_top_drive_option_is_refused_with_its_reason(option, message):
                                       "--top-drive", option])
     assert result.exit_code != 0
     assert message in result.output
+
+
+def test_the_clamped_string_driven_by_the_driven_top_speed_reproduces_the_bit(field):
+    """Two models of one string: the closed loop with a PI drive, and the paper's clamped
+    string whose top follows that run's top speed (as a measured top speed drives it). Below
+    the top they are the same string, so the bit must turn the same way; what separates them
+    is the 50-Hz sampling of the top speed and its derivative (np.gradient)."""
+    driven = field.with_top_drive("pi", inertia_kg_m2=1500.0, kp_N_m_s_rad=20000.0,
+                                  ki_N_m_rad=3000.0)
+    closed_loop = Simulator(driven).run(12.6, 300.0).frame()
+    assert np.ptp(closed_loop["top_speed_rad_s"][5000:]) > 0.5  # the top moves
+    prescribed = Simulator(field).run(
+        12.6, 300.0, top_speed=closed_loop["top_speed_rad_s"].to_numpy()).frame()
+    difference = prescribed["bit_speed_rad_s"] - closed_loop["bit_speed_rad_s"]
+    assert np.sqrt(np.mean(difference**2)) < 0.05  # 0.2 % of the 26-rad/s swing
+    assert np.max(np.abs(difference)) < 0.25
