@@ -15,6 +15,7 @@ from drillid.model.law import BitRockLaw
 from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING, resource_path
 from drillid.simulate.runner import Simulator
+from tests.simulate import reference_loop
 from tests.simulate.test_driver import both
 
 
@@ -130,3 +131,59 @@ def test_the_clamped_string_driven_by_the_driven_top_speed_reproduces_the_bit(fi
     difference = prescribed["bit_speed_rad_s"] - closed_loop["bit_speed_rad_s"]
     assert np.sqrt(np.mean(difference**2)) < 0.05  # 0.2 % of the 26-rad/s swing
     assert np.max(np.abs(difference)) < 0.25
+
+
+class RecordingKernels:
+    """The kernels of a simulator, recording the state and applied torque of every step (the
+    transcription observes each new state once)."""
+
+    def __init__(self, kernels):
+        self.kernels = kernels
+        self.states: list[np.ndarray] = []
+        self.torques: list[float] = []
+
+    def __getattr__(self, name):
+        return getattr(self.kernels, name)
+
+    def observe(self, x, torque, z, c):
+        self.states.append(np.asarray(x, dtype=float).ravel().copy())
+        self.torques.append(float(torque))
+        return self.kernels.observe(x, torque, z, c)
+
+
+def test_energy_over_a_stick_slip_cycle_balances(field, monkeypatch):
+    """Motor work + bit work - modal damping = change of the stored energy, over a stick-slip
+    cycle of the stepped simulation (the compiled kernels through the transcription, which
+    exposes every step's state). The energy is the full mesh's (its mass and stiffness
+    matrices, absolute node speeds) plus the drive inertia's; the powers are integrated by the
+    trapezoid rule over the 10-ms steps."""
+    string = field.with_top_drive("pi")
+    simulator = Simulator(string, dt=0.01)
+    recording = RecordingKernels(simulator.kernels)
+    monkeypatch.setattr(simulator, "_integrate",
+                        lambda plan: reference_loop.integrate(recording, plan))
+    result = simulator.run(12.6, 20.0)
+    assert result.metrics(steady_from=0.0).speed_min < 1.0  # it sticks: a stick-slip cycle
+    system, model = simulator.driven, string.reduced
+    mass, stiffness = string.assemble()
+    m, dof = model.modes, model.modes + 1
+    drive_inertia = system.values["inertia_kg_m2"]
+    states, torques = np.array(recording.states), np.array(recording.torques)
+    q, speed_q, delta_dot = states[:, :m], states[:, dof:dof + m], states[:, dof + m]
+    nodes_speed = np.hstack([np.zeros((len(states), 1)), speed_q @ model.shapes.T]) \
+        + (12.6 + delta_dot)[:, None]
+    twist = np.hstack([np.zeros((len(states), 1)), q @ model.shapes.T])
+    energy = (0.5 * np.einsum("ni,ij,nj->n", nodes_speed, mass, nodes_speed)
+              + 0.5 * drive_inertia * (12.6 + delta_dot) ** 2
+              + 0.5 * np.einsum("ni,ij,nj->n", twist, stiffness, twist))
+    motor = states @ system.motor_torque[0] + torques * system.motor_torque[1][0]
+    bit_speed = 12.6 + delta_dot + speed_q @ model.bit_shape
+    damping = np.sum(2 * model.damping * model.omega_rad_s * speed_q**2, axis=1)
+    power = motor * (12.6 + delta_dot) + torques * bit_speed - damping
+    # One cycle (9 s) from 10 s on, past the start-up.
+    first, last = 1000, 1900
+    work = np.trapezoid(power[first:last + 1], dx=0.01)
+    gross = np.trapezoid(np.abs(motor * (12.6 + delta_dot))[first:last + 1], dx=0.01)
+    # Measured: the two sides agree to 0.1 J of 1.35 MJ of motor work; the modal damping
+    # alone dissipates 3.9 kJ over the cycle, so leaving any term out fails by far.
+    assert energy[last] - energy[first] == pytest.approx(work, abs=1e-5 * gross)
