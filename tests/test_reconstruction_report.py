@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 import re
-
-import pytest
+from pathlib import Path
 
 from drillid.data.cycles import CycleTargets
 from drillid.model.params_io import ModelParameters
@@ -35,17 +34,17 @@ def test_the_reconstructed_set_is_labelled_and_differs_from_the_printed_one_only
         assert reconstructed.metadata["cycle_measured"][name] == statistic.value
 
 
-@pytest.mark.slow
-def test_quick_reconstruction_section_reports_computed_numbers(tmp_path):
-    from drillid.reports.reconstruction_validation import reconstruction_section
-
-    text = reconstruction_section(quick=True, figures=tmp_path)
-    assert text.startswith("## The reconstructed parameter set (issue 12)")
+def check_quick_reconstruction_section(page: str, figures: Path) -> None:
+    """The quick reconstruction section of a ``drillid validate --quick`` page reports computed
+    numbers. Checked by tests/cli/test_core_commands.py on the page it writes: the section
+    takes two minutes, so it is computed once in a test run, not twice."""
+    text = page[page.index("## The reconstructed parameter set (issue 12)"):]
     assert "**Quick run**" in text
-    assert (tmp_path / "validation_reconstructed.png").stat().st_size > 10_000
+    assert (figures / "validation_reconstructed.png").stat().st_size > 10_000
     # Every target statistic has a row with the field value, ours, and a verdict.
     for name, value in (("stick_s", "2.82"), ("slip_s", "5.31"), ("gamma", "0.99")):
-        assert re.search(rf"\\| {name} \\(.*\\) \\| {value} \\|.*\\| (yes|no) \\|", text), name
+        assert re.search(rf"^\| {name} \(.*\) \| {value} \|.*\| (yes|no) \|$", text,
+                         re.MULTILINE), name
     # The stochastic parts need a checked step; for a law whose check cannot run the section
     # says so and why instead of printing numbers from an unchecked step.
     if "**not computed**" in text:

@@ -27,9 +27,10 @@ that one compiled library serves every string, damping and time step with the sa
 ``residual(T, w*, a*, z, p, c) -> (R, dR/dT, w, a, tob)``
 ``update(xhat, T, z_next, c) -> x_next``
 ``observe(x, T, z, c) -> [top speed, top torque, motor torque]``
-    what a top-drive recorder measures at a state: the top's speed, the torque in the string
-    at the top (the first element's) and the torque the motor applies; with the clamped top the
-    speed is Omega and the motor's torque the one that holds the top node at it.
+    what a top-drive recorder measures at a state: the top's speed, the torque the top gives
+    the string (from the string's momentum balance, see :meth:`Scheme.observer`) and the torque
+    the motor applies; with the clamped top the speed is Omega and the motor's torque the one
+    that holds the top at it.
 
 ``z = [t, eta, omega, omega_dot, channels...]`` are the inputs at one instant.
 

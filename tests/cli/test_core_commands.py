@@ -11,6 +11,7 @@ import pytest
 from click.testing import CliRunner
 
 from drillid.cli.main import cli
+from tests.test_reconstruction_report import check_quick_reconstruction_section
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -122,6 +123,7 @@ def test_validate_quick_writes_the_report(runner, tmp_path):
                     "## Severity against top speed"):
         assert heading in text
     assert (tmp_path / "figures" / "validation_gamma.png").exists()
+    check_quick_reconstruction_section(text, tmp_path / "figures")
 
 
 def test_bench_quick_prints_table_and_json(runner, tmp_path):
