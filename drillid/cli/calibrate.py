@@ -184,7 +184,7 @@ def _calibrate_drive(data: Path | None, columns: str | None,
     from drillid.cli.common import DEFAULT_STRING
     from drillid.data.load import load_measurements
     from drillid.errors import DataError
-    from drillid.identify.drivefit import TopDriveFit
+    from drillid.identify.drivefit import TopDriveFit, require_columns
     from drillid.model.string import StringDescription
 
     if data is None:
@@ -198,6 +198,7 @@ def _calibrate_drive(data: Path | None, columns: str | None,
     # No stick-slip cycles are needed: the drive is fitted on every sample.
     measurements = load_measurements(data, columns, min_cycles=0, time_window=window,
                                      resample_hz=resample_hz, nan_policy="mask")
+    require_columns(measurements.frame.columns)
     keep = measurements.valid_for("top_speed_rad_s", "top_torque_Nm")
     if not keep.all():
         raise DataError(

@@ -49,6 +49,16 @@ REQUIRED = ("time_s", "top_speed_rad_s", "top_torque_Nm")
 FITTED = ("inertia_kg_m2", "kp_N_m_s_rad", "ki_N_m_rad")
 
 
+def require_columns(columns) -> None:
+    """Refuse a record without the fit's columns, naming them and how to map them."""
+    missing = [column for column in REQUIRED if column not in columns]
+    if missing:
+        raise DataError(
+            f"the drive fit needs {', '.join(REQUIRED)}; the record has no "
+            f"{', '.join(missing)}: map them with --columns (e.g. "
+            "top_speed=RPM_TD:rpm,top_torque=TQ_TD:N m)")
+
+
 @dataclass
 class TopDriveFit:
     """Estimator of a PI top drive from a record with top speed and top torque.
@@ -76,12 +86,7 @@ class TopDriveFit:
     window_s: float = 1.0
 
     def fit(self, frame: pd.DataFrame) -> TopDriveFit:
-        missing = [column for column in REQUIRED if column not in frame.columns]
-        if missing:
-            raise DataError(
-                f"the drive fit needs {', '.join(REQUIRED)}; the record has no "
-                f"{', '.join(missing)}: map them with --columns (e.g. "
-                "top_speed=RPM_TD:rpm,top_torque=TQ_TD:N m)")
+        require_columns(frame.columns)
         time = frame["time_s"].to_numpy(float)
         speed = frame["top_speed_rad_s"].to_numpy(float)
         torque = frame["top_torque_Nm"].to_numpy(float)

@@ -95,3 +95,24 @@ def test_the_diagnosis_names_the_drive_when_the_record_has_its_torque(twin):
     assert identify_drive(twin.drop(columns=["top_torque_Nm"])) is None
     constant = identify_drive(twin.assign(top_speed_rad_s=12.6))
     assert not constant["fitted"] and "does not vary" in constant["reason"]
+
+
+@pytest.mark.parametrize(("arguments", "message"), [
+    ([], "missing DATA: --level drive fits the record's top speed and top torque"),
+    (["{record_without_torque}"], "no top_torque_Nm: map them with --columns"),
+    (["{record}", "--string", "{driven_string}"], "already has a [top_drive] table"),
+])
+def test_calibrate_level_drive_refuses_bad_input_with_its_reason(twin, tmp_path, arguments,
+                                                                 message):
+    paths = {"record": tmp_path / "top.csv", "record_without_torque": tmp_path / "bit.csv",
+             "driven_string": tmp_path / "driven.toml"}
+    twin.to_csv(paths["record"], index=False)
+    twin.drop(columns=["top_torque_Nm"]).to_csv(paths["record_without_torque"], index=False)
+    paths["driven_string"].write_text(resource_path(FIELD_STRING).read_text()
+                                      + '\n[top_drive]\nname = "pi"\n')
+    filled = [argument.format(**paths) for argument in arguments]
+    result = CliRunner().invoke(cli, ["calibrate", *filled, "--level", "drive", "--out",
+                                      str(tmp_path / "out.toml")])
+    assert result.exit_code != 0
+    assert message in result.output
+    assert not (tmp_path / "out.toml").exists()  # nothing written
