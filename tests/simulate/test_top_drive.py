@@ -187,3 +187,4 @@ def test_energy_over_a_stick_slip_cycle_balances(field, monkeypatch):
     # Measured: the two sides agree to 0.1 J of 1.35 MJ of motor work; the modal damping
     # alone dissipates 3.9 kJ over the cycle, so leaving any term out fails by far.
     assert energy[last] - energy[first] == pytest.approx(work, abs=1e-5 * gross)
+    assert np.trapezoid(damping[first:last + 1], dx=0.01) > 100 * 1e-5 * gross
