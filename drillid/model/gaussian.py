@@ -177,12 +177,15 @@ class GaussianProcess:
         is used (and advanced) as given.
         """
         rng = _generator(seed)
-        # One (n, 2) draw in a fixed order: real parts then imaginary parts per bin.
+        # One (n, 2) draw in a fixed order: real parts then imaginary parts per bin. Scaled in
+        # place and read as complex numbers (a row's two doubles are one complex128), which
+        # gives the products a n_re + i a n_im without temporaries; the bins are 1..n.
         normal = rng.standard_normal((self._bins.size, 2))
+        normal *= self._amplitudes[:, np.newaxis]
         coefficients = np.zeros(self._n_bins, dtype=np.complex128)
-        coefficients[self._bins] = self._amplitudes * (normal[:, 0] + 1j * normal[:, 1])
-        record = scipy.fft.irfft(coefficients, n=self.n_fft)[: self.n_samples]
-        return np.ascontiguousarray(record, dtype=np.float64)
+        coefficients[1 : 1 + self._bins.size] = normal.view(np.complex128)[:, 0]
+        record = scipy.fft.irfft(coefficients, n=self.n_fft, overwrite_x=True)
+        return np.ascontiguousarray(record[: self.n_samples], dtype=np.float64)
 
     def sample_many(self, seeds: Iterable[SeedLike]) -> NDArray[np.float64]:
         """Realizations for each seed, stacked as an array of shape ``(len(seeds), N)``."""

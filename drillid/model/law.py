@@ -181,6 +181,30 @@ class BitRockLaw:
             tob = tob * effect.torque_scale(inputs, p)
         return tob
 
+    def switch_widths(self, w: Any, a: Any, t: Any, channels: Any, p: Any) -> tuple[Any, Any]:
+        """(speed width [rad/s], acceleration width [rad/s^2]): the narrowest sharp switch of
+        the law in each, symbolic, with the parameter vector ``p`` (order of
+        :attr:`parameters`); infinite where nothing switches.
+
+        The base law switches at zero speed with width ``1 / b1`` (the Coulomb ``tanh``); its
+        kink there (``w^b4``) is stated by the distance to zero speed, which the integrator
+        adds. Effects declare theirs (:meth:`Effect.switch_widths`).
+        """
+        values = {name: p[i] for i, name in enumerate(self.parameters.names)}
+        named_channels = {name: channels[i] for i, name in enumerate(self.channels)}
+        inputs = LawInputs(w, a, t, named_channels)
+        speed = 1.0 / ca.fabs(values["b1"])
+        acceleration = ca.inf
+        for effect in self.law_effects:
+            widths = effect.switch_widths(inputs, effect.local(values))
+            unknown = set(widths) - {"speed", "acceleration"}
+            if unknown:
+                raise ConfigError(f"effect {effect.name} declares switch widths in "
+                                  f"{', '.join(sorted(unknown))}; use speed or acceleration")
+            speed = ca.fmin(speed, widths.get("speed", ca.inf))
+            acceleration = ca.fmin(acceleration, widths.get("acceleration", ca.inf))
+        return speed, acceleration
+
     def symbols(self) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX, ca.SX]:
         """Fresh SX symbols ``(w, a, t, channels, p)`` in the order of :attr:`parameters`."""
         return (

@@ -11,11 +11,13 @@
  * R at every iterate; a Newton step that leaves the bracket (or has a non-positive slope) is
  * replaced by bisection. This converges for any start. The start is the quadratic
  * extrapolation of the last three steps' torques (a predictor): the torque changes smoothly over
- * most steps. A Newton step whose end the curvature of R predicts to be far inside the
- * tolerance is accepted without evaluating there (see solve_torque). At a 20-ms step on the
- * paper's case this needs 2.2 residual evaluations per step (deterministic; 2.2-2.7 with eta),
- * against 2.4-2.7 without the acceptance, 2.6-3.0 from a linear extrapolation and 3.2-4.5 from
- * the previous torque.
+ * most steps. Each step of the iteration is the root of R's quadratic Taylor model (the
+ * kernel returns R'' and R'''), and it is accepted without evaluating there when the cubic
+ * term is far inside the tolerance and the step stays within the reach the kernel states (see
+ * solve_torque). At a 20-ms step on the paper's case this needs 1.23 residual evaluations per
+ * step deterministic, 1.55-1.9 with eta (6-27 rad/s), against 2.2 and 2.2-2.65 with Newton
+ * steps accepted on a curvature measured between two iterates, 2.4-2.7 with no acceptance,
+ * 2.6-3.0 from a linear extrapolation and 3.2-4.5 from the previous torque.
  *
  * A law whose torque jumps off zero speed (w^b4 with a small b4, as the reconstructed set
  * calibration/paper_reconstructed.toml) makes R jump where the bit sticks: no T meets |R| <= tol
@@ -135,19 +137,19 @@ static void interpolate(double t, long n_rows, double t0, double dt_in, int n_co
 }
 
 /* Solve R(T) = 0 for the applied bit torque. Returns the number of residual evaluations (-1 if
- * a kernel failed); *converged tells whether the root was found: |R| <= tol, or the Newton
- * correction below the tolerance in T (1), or the root bracketed to the tolerance at a jump
- * of R, where the bit sticks and the law has no value (2). *torque and *residual_out
- * receive the last iterate and its residual (non-finite if the law gave up there), w, a, tob
- * the kinematics and torque on bit at it. */
+ * a kernel failed); *converged tells whether the root was found: |R| <= tol, or the step to it
+ * below the tolerance in T or predicted far inside it (1), or the root bracketed to the
+ * tolerance at a jump of R, where the bit sticks and the law has no value (2). *torque and
+ * *residual_out receive the last iterate and its residual (non-finite if the law gave up
+ * there), w, a, tob the kinematics and torque on bit at it. */
 static int solve_torque(double *torque, double w_star, double a_star, const double *z,
                         const double *params, const double *consts, double rtol, int max_iter,
                         workspace *work, double *residual_out, double *w, double *a,
                         double *tob, int *converged) {
     const casadi_real *arg[DRILLID_MAX_ARGS];
     casadi_real *res[DRILLID_MAX_ARGS];
-    double t = *torque, r = 0.0, slope = 0.0, lo = -INFINITY, hi = INFINITY, next;
-    double t_before = NAN, slope_before = NAN, tol;
+    double t = *torque, r = 0.0, slope = 0.0, curvature = 0.0, third = 0.0, reach = 0.0;
+    double lo = -INFINITY, hi = INFINITY, next, tol;
     int evaluations = 0, newton;
     arg[0] = &t;
     arg[1] = &w_star;
@@ -160,11 +162,15 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
     res[2] = w;
     res[3] = a;
     res[4] = tob;
+    res[5] = &curvature;
+    res[6] = &third;
+    res[7] = &reach;
     *converged = 0;
-    /* Safeguarded Newton (as rtsafe): inside a two-sided bracket, bisect whenever the Newton
-     * step leaves it or does not at least halve the step before last, so kinks (w = 0) cannot
-     * make it cycle. While the root is bracketed on one side only, every iterate lies on the
-     * same side of it and cycling is impossible: the Newton step is kept however long (it
+    /* Safeguarded Newton (as rtsafe), each step the root of R's quadratic Taylor model (Newton
+     * corrected by the curvature: third-order convergence). Inside a two-sided bracket, bisect
+     * whenever the step leaves it or does not at least halve the step before last, so kinks
+     * (w = 0) cannot make it cycle. While the root is bracketed on one side only, every iterate
+     * lies on the same side of it and cycling is impossible: the step is kept however long (it
      * either converges monotonically or overshoots, which closes the bracket). Replacing it by
      * a unit-slope step there crawled where dR/dT is far below one (a law falling steeply
      * with speed: dR/dT = 0.12 at 20 ms for calibration/paper_reconstructed.toml, 80
@@ -201,7 +207,7 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
             /* The Newton correction is below the tolerance in N m of torque although |R| is
              * not: R is so steep here (a law rising almost vertically off zero speed) that
              * one unit in the last place of T moves it by more than the tolerance. Accept
-             * the corrected torque, moving the kinematics to it to first order (as below). */
+             * the corrected torque, moving the kinematics to it to first order. */
             *w += consts[0] * (next - t);
             *a += consts[1] * (next - t);
             *tob += (slope - 1.0) * (next - t);
@@ -209,6 +215,12 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
             r = 0.0;
             *converged = 1;
             break;
+        }
+        if (isfinite(next) && isfinite(curvature)) {
+            /* The root of r + slope s + curvature s^2 / 2 nearest s = 0 (the quadratic
+             * formula in its stable form); without a real root, the Newton step. */
+            double discriminant = slope * slope - 2.0 * curvature * r;
+            if (discriminant > 0.0) next = t - 2.0 * r / (slope + sqrt(discriminant));
         }
         step_before = step;
         newton = 1;
@@ -250,25 +262,26 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
             *converged = 1;
             break;
         }
-        if (newton && isfinite(t_before)) {
-            /* Accept a Newton step without evaluating at its end when the residual there,
-             * predicted from the curvature of R measured between the last two iterates
-             * (|R''| step^2 / 2), is a hundred times below the tolerance. The kinematics are
-             * linear in T and dR/dT = 1 + dtob/dT, so w, a and tob are moved to the accepted
-             * torque to first order (their error is of the order of that residual). */
-            double curvature = fabs((slope - slope_before) / (t - t_before));
-            if (0.5 * curvature * step * step <= 0.01 * rtol * (1.0 + fabs(next))) {
+        if (newton && isfinite(third) && fabs(step) <= reach) {
+            /* Accept the step without evaluating at its end when the residual there, the
+             * cubic term |d3R| |step|^3 / 6 the quadratic model leaves, is a hundred times
+             * below the tolerance, and the step stays within the model's reach (the kernel's
+             * last output): half the distance to zero speed, the law's kink (the branch w > 0
+             * and the speed floor of drillid.model.law), and half the width of every switch
+             * of the law (tanh(b1 w), the hysteresis' tanh(beta2 a)). Beyond it the derivatives
+             * of a saturated switch are exponentially small, and the step may have flipped it:
+             * without this bound, steps crossing the hysteresis switch missed the tolerance by
+             * up to 1e9. w and a are linear in T; tob = R - T to the same second order. */
+            if (fabs(third) * fabs(step * step * step) <= 0.06 * rtol * (1.0 + fabs(next))) {
                 *w += consts[0] * step;
                 *a += consts[1] * step;
-                *tob += (slope - 1.0) * step;
+                *tob += (slope - 1.0) * step + 0.5 * curvature * step * step;
                 r = 0.0;
                 t = next;
                 *converged = 1;
                 break;
             }
         }
-        t_before = t;
-        slope_before = slope;
         t = next;
     }
     *torque = t;
@@ -283,12 +296,15 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
  * stats[0] total residual evaluations, stats[1] largest count in one step, stats[2] largest
  * |R| of a step that did not converge, stats[3] steps that did not converge, stats[4] index of
  * the step that blew up or met a non-finite residual (or -1; 0 is the initial state),
- * stats[5] last applied torque. */
+ * stats[5] last applied torque.
+ *
+ * record_top = 0 skips drillid_observe and leaves the top's three columns NaN: a Monte Carlo
+ * realization keeps only the bit's response, and the observation is 5-10 % of a step. */
 int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, long n_rows,
                 double in_t0, double in_dt, int n_cols, const double *inputs,
                 const double *params, const double *consts, double rtol, int max_iter,
                 double speed_limit, long n_out, double out_t0, double out_dt, double *out,
-                double *stats) {
+                double *stats, int record_top) {
     workspace work;
     const casadi_real *arg[DRILLID_MAX_ARGS];
     casadi_real *res[DRILLID_MAX_ARGS];
@@ -296,7 +312,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     double *xhat, *xnext;
     double torque = torque0, torque_before, torque_before2, w_star = 0.0, a_star = 0.0, residual = 0.0;
     double w = 0.0, a = 0.0, tob = 0.0, tob_before;
-    double prev_row[OUT_COLUMNS], row[OUT_COLUMNS], observed[3];
+    double prev_row[OUT_COLUMNS], row[OUT_COLUMNS], observed[3] = {NAN, NAN, NAN};
     long n, j = 0, nx;
     int status = DRILLID_OK, converged, evaluations, k;
     casadi_int sz_arg, sz_res, sz_iw, sz_w;
@@ -348,7 +364,10 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     prev_row[OUT_ACCELERATION] = a;
     prev_row[OUT_TORQUE] = tob;
     prev_row[OUT_ETA] = z_prev[1];
-    if (observe(x, torque, z_prev, consts, &work, observed)) { status = DRILLID_KERNEL_ERROR; goto done; }
+    if (record_top && observe(x, torque, z_prev, consts, &work, observed)) {
+        status = DRILLID_KERNEL_ERROR;
+        goto done;
+    }
     prev_row[OUT_OMEGA] = observed[0];
     prev_row[OUT_TOP_TORQUE] = observed[1];
     prev_row[OUT_MOTOR_TORQUE] = observed[2];
@@ -418,7 +437,10 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
         row[OUT_TORQUE] = converged == 2 ? 0.5 * (tob + tob_before) : tob;
         tob_before = tob;
         row[OUT_ETA] = z_next[1];
-        if (observe(x, torque, z_next, consts, &work, observed)) { status = DRILLID_KERNEL_ERROR; break; }
+        if (record_top && observe(x, torque, z_next, consts, &work, observed)) {
+            status = DRILLID_KERNEL_ERROR;
+            break;
+        }
         row[OUT_OMEGA] = observed[0];
         row[OUT_TOP_TORQUE] = observed[1];
         row[OUT_MOTOR_TORQUE] = observed[2];

@@ -84,6 +84,9 @@ class StepPlan:
         Tolerance and largest number of residual evaluations of the implicit torque equation.
     speed_limit
         Bit speed [rad/s] beyond which the run counts as blown up.
+    record_top
+        Whether the top's columns (speed, torque, motor torque) are computed; when False they
+        are NaN and the loop saves their observation at every step.
     """
 
     state: np.ndarray
@@ -98,6 +101,7 @@ class StepPlan:
     rtol: float
     max_iter: int
     speed_limit: float
+    record_top: bool = True
 
 
 class LoopOutput(NamedTuple):
@@ -118,6 +122,7 @@ def run_driver(compiled: CompiledKernels, plan: StepPlan) -> LoopOutput:
         plan.inputs.shape[1], np.ascontiguousarray(plan.inputs),
         np.ascontiguousarray(plan.params), np.ascontiguousarray(plan.constants), plan.rtol,
         plan.max_iter, plan.speed_limit, plan.output_rows, 0.0, plan.output_dt, out, raw,
+        int(plan.record_top),
     )
     return LoopOutput(out, raw, int(status))
 
@@ -271,6 +276,7 @@ class Simulator:
         channels: Mapping[str, np.ndarray | float] | None = None,
         input_dt: float = 0.02,
         state: np.ndarray | None = None,
+        record_top: bool = True,
     ) -> SimulationResult:
         """Simulate ``duration`` seconds from a string at rest (Eq. 10) or from ``state``.
 
@@ -293,6 +299,9 @@ class Simulator:
             arrays sampled every ``input_dt``.
         state
             Initial modal state; default the string at rest with the top drive starting.
+        record_top
+            False leaves the top's columns (speed, torque, motor torque) NaN and saves their
+            computation (Monte Carlo work keeps only the bit's response).
 
         Raises
         ------
@@ -329,6 +338,7 @@ class Simulator:
             # Far beyond any physical bit speed (50 times the top speed), so only a numerical
             # explosion reaches it.
             speed_limit=50.0 * float(np.max(np.abs(inputs[:, 1]))) + 100.0,
+            record_top=bool(record_top),
         )
         started = time.perf_counter()
         out, raw, status = self._integrate(plan)
@@ -336,9 +346,9 @@ class Simulator:
         stats = self._stats(raw, plan.steps)
         self._raise_for_status(status, stats, plan)
         # The nominal speed is the set speed's mean (column 5 is the top's own speed, which
-        # a drive lets deviate from it).
+        # a drive lets deviate from it; without the top's columns, the input rows' mean).
         mean_omega = (float(np.mean(out[:, 5])) if top_speed is not None and
-                      self.driven is None else
+                      self.driven is None and record_top else
                       float(np.mean(inputs[:, 1])) if top_speed is not None else float(omega))
         return SimulationResult(
             data=out, omega=mean_omega, scheme=self.scheme_name, dt_s=self.dt, wall_s=wall,

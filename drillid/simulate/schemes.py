@@ -17,14 +17,14 @@ whose left side is monotone increasing in T (``tob`` rises with speed through th
 and with acceleration through the hysteresis term), so the root is unique. The integrator solves
 it to tolerance at every step with a safeguarded Newton iteration (see ``driver.c``).
 
-A scheme provides four CasADi functions, all taking the constants vector ``c`` as an input so
+A scheme provides five CasADi functions, all taking the constants vector ``c`` as an input so
 that one compiled library serves every string, damping and time step with the same structure:
 
 ``start(x, z, c) -> (w*, a*)``
     the instantaneous problem at a given state (initial condition), ``c_w = 0`` and
     ``c_a = c[C_A0]``.
 ``predict(x, T_prev, z_prev, z_next, c) -> (xhat, w*, a*)``
-``residual(T, w*, a*, z, p, c) -> (R, dR/dT, w, a, tob)``
+``residual(T, w*, a*, z, p, c) -> (R, dR/dT, w, a, tob, d2R/dT2, d3R/dT3, reach)``
 ``update(xhat, T, z_next, c) -> x_next``
 ``observe(x, T, z, c) -> [top speed, top torque, motor torque]``
     what a top-drive recorder measures at a state: the top's speed, the torque the top gives
@@ -256,11 +256,30 @@ class Scheme:
         channels = z_next[len(BASE_INPUTS) :]
         tob = law.expression(w, a, z_next[Z_TIME], channels, p)
         residual_value = torque + tob * (1.0 + z_next[Z_ETA])
+        # The second and third derivatives let the driver take the root of R's quadratic
+        # Taylor model and accept it when the cubic term is far below the tolerance, without
+        # another evaluation; they cost multiplications only (the transcendental functions are
+        # shared with R).
+        slope = ca.jacobian(residual_value, torque)
+        curvature = ca.jacobian(slope, torque)
+        third = ca.jacobian(curvature, torque)
+        # How far in T that model may be trusted: half the distance to zero speed (the law's
+        # kink) and half of every switch's width, in speed and in acceleration, through the
+        # kinematics' sensitivities c_w, c_a.
+        speed_width, acceleration_width = law.switch_widths(w, a, z_next[Z_TIME], channels, p)
+        reach = ca.fmin(
+            0.5 * ca.fmin(ca.fabs(w), speed_width) / ca.fabs(c[self.C_W]),
+            0.5 * acceleration_width / ca.fabs(c[self.C_A]),
+        )
+        # Common subexpression elimination: the derivatives repeat R's subexpressions (a third
+        # of the residual's instructions on the paper's law).
         residual = ca.Function(
             "drillid_residual",
             [torque, ws, as_, z_next, p, c],
-            [residual_value, ca.jacobian(residual_value, torque), w, a, tob * (1 + z_next[Z_ETA])],
-            ["T", "w_star", "a_star", "z", "p", "c"], ["R", "dR", "w", "a", "tob"],
+            [residual_value, slope, w, a, tob * (1 + z_next[Z_ETA]), curvature, third, reach],
+            ["T", "w_star", "a_star", "z", "p", "c"],
+            ["R", "dR", "w", "a", "tob", "d2R", "d3R", "reach"],
+            {"cse": True},
         )
 
         xnext = self.updater(x, torque, z_next, c, modes)

@@ -191,13 +191,16 @@ class StochasticSimulator:
         return self.process(duration).sample(seed)
 
     # ------------------------------------------------------------------ runs
-    def run(self, omega: float, duration: float, seed: SeedLike | None) -> SimulationResult:
+    def run(self, omega: float, duration: float, seed: SeedLike | None, *,
+            record_top: bool = True) -> SimulationResult:
         """Simulate one realization (``seed=None``: the deterministic law, eta = 0).
 
+        ``record_top=False`` leaves the top's columns NaN (see :meth:`Simulator.run`).
         Raises :class:`IntegratorBlowUpError` or :class:`SimulationError` like the runner.
         """
         eta = None if seed is None or self.psd is None else self.eta(duration, seed)
-        return self.simulator.run(omega, duration, self.values, eta=eta, input_dt=self.input_dt)
+        return self.simulator.run(omega, duration, self.values, eta=eta, input_dt=self.input_dt,
+                                  record_top=record_top)
 
     def metrics(self, result: SimulationResult) -> ResponseMetrics:
         """Steady-state metrics of a run with this simulator's window and stick threshold."""
@@ -207,7 +210,8 @@ class StochasticSimulator:
                     ) -> RealizationOutcome:
         """Summary of one realization; integration failures are returned, not raised."""
         try:
-            result = self.run(omega, duration, seed)
+            # Only the bit's response is summarised: the top's columns are not computed.
+            result = self.run(omega, duration, seed, record_top=False)
         except IntegratorBlowUpError as error:
             logger.warning("realization at Omega = %g rad/s blew up: %s", omega, error)
             return RealizationOutcome(omega=float(omega), status=STATUS_BLOWUP, reason=str(error))
@@ -345,7 +349,8 @@ def stick_slip_statistics(
                disable=not progress)
     for k in range(int(max_realizations)):
         try:
-            result = stochastic.run(omega, duration, realization_seed(root_seed, 0, k))
+            result = stochastic.run(omega, duration, realization_seed(root_seed, 0, k),
+                                    record_top=False)
         except SimulationError as error:
             failures.append(f"realization {k}: {error}")
             done += 1

@@ -16,6 +16,7 @@ lock per library, so the workers of one machine compile it once between them.
 
 from __future__ import annotations
 
+import gc
 import logging
 import multiprocessing
 import os
@@ -94,6 +95,7 @@ def warm_worker(spec: SimulationSpec) -> dict[str, Any]:
     """
     started = time.perf_counter()
     compiled = worker_simulator(spec).simulator.compiled
+    _settle_heap()
     return {
         "host": socket.gethostname(),
         "pid": os.getpid(),
@@ -104,9 +106,22 @@ def warm_worker(spec: SimulationSpec) -> dict[str, Any]:
     }
 
 
+def _settle_heap() -> None:
+    """Exempt the objects built so far (modules, the simulator) from garbage collection.
+
+    A worker allocates a few containers per realization, and each collection of the oldest
+    generation walked the 110 000 objects of its imports (CasADi, pandas, the kernels): 5 % of
+    a realization. They live as long as the process, so :func:`gc.freeze` moves them out of the
+    collector's sight; later objects are collected as before.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def _initialize_worker(spec: SimulationSpec) -> None:
     """Pool initializer: build the simulator (and load its compiled kernels) up front."""
     worker_simulator(spec).simulator.compiled  # noqa: B018 - loads the shared library
+    _settle_heap()
 
 
 class Executor(Protocol):

@@ -53,9 +53,8 @@ def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, 
     lo, hi = -math.inf, math.inf
     evaluations, converged = 0, False
     step = step_before = math.inf
-    t_before = slope_before = math.nan
     while evaluations < max_iter:
-        r, slope, w, a, tob = (float(v) for v in kernels.residual(
+        r, slope, w, a, tob, curvature, third, reach = (float(v) for v in kernels.residual(
             t, w_star, a_star, z, params, constants))
         evaluations += 1
         if math.isfinite(r) and abs(r) <= rtol * (1.0 + abs(t)):
@@ -80,6 +79,10 @@ def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, 
             tob += (slope - 1.0) * (new - t)
             t, r, converged = new, 0.0, 1
             break
+        if math.isfinite(new) and math.isfinite(curvature):
+            discriminant = slope * slope - 2.0 * curvature * r
+            if discriminant > 0.0:  # the root of the quadratic Taylor model nearest t
+                new = t - 2.0 * r / (slope + math.sqrt(discriminant))
         step_before = step
         newton = True
         if not (lo < new < hi) or (math.isfinite(lo) and math.isfinite(hi)
@@ -106,15 +109,14 @@ def solve_torque(kernels: Kernels, torque: float, w_star: float, a_star: float, 
         if new == t:
             converged = True
             break
-        if newton and math.isfinite(t_before):
-            curvature = abs((slope - slope_before) / (t - t_before))
-            if 0.5 * curvature * step * step <= 0.01 * rtol * (1.0 + abs(new)):
+        if newton and math.isfinite(third) and abs(step) <= reach:
+            # Accepted unevaluated: the cubic term far below the tolerance, within the reach.
+            if abs(third) * abs(step) ** 3 <= 0.06 * rtol * (1.0 + abs(new)):
                 w += constants[0] * step
                 a += constants[1] * step
-                tob += (slope - 1.0) * step
+                tob += (slope - 1.0) * step + 0.5 * curvature * step * step
                 r, t, converged = 0.0, new, True
                 break
-        t_before, slope_before = t, slope
         t = new
     return t, r, w, a, tob, evaluations, converged
 
@@ -136,7 +138,8 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
         raw[4] = 0.0
         return LoopOutput(out, raw, STATUS_NONFINITE_LAW)
     torque_before = torque_before2 = torque  # no history yet: start from the torque itself
-    observed = np.asarray(kernels.observe(x, torque, z_prev, c)).ravel()
+    observed = (np.asarray(kernels.observe(x, torque, z_prev, c)).ravel() if plan.record_top
+                else np.full(3, math.nan))
     previous = np.array([0.0, w, a, tob, z_prev[1], *observed])
     j = 0
     while j < plan.output_rows and j * plan.output_dt <= 1e-9 * plan.dt:
@@ -168,7 +171,8 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
             break
         recorded = 0.5 * (tob + tob_before) if converged == 2 else tob
         tob_before = tob
-        observed = np.asarray(kernels.observe(x, torque, z_next, c)).ravel()
+        if plan.record_top:
+            observed = np.asarray(kernels.observe(x, torque, z_next, c)).ravel()
         row = np.array([t, w, a, recorded, z_next[1], *observed])
         while j < plan.output_rows and j * plan.output_dt <= t + 1e-9 * plan.dt:
             fraction = (j * plan.output_dt - previous[0]) / plan.dt

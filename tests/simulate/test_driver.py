@@ -16,11 +16,12 @@ import pytest
 
 from drillid.errors import CompileError, IntegratorBlowUpError
 from drillid.model.effects.base import Effect, parameter
+from drillid.model.gaussian import GaussianProcess
 from drillid.model.law import BitRockLaw
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.parameters import ParameterSet
-from drillid.resources import FIELD_STRING, PAPER_RECONSTRUCTED, resource_path
+from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, PAPER_RECONSTRUCTED, resource_path
 from drillid.simulate.runner import Simulator
 from tests.simulate import reference_loop
 
@@ -170,3 +171,48 @@ def test_a_run_stuck_at_a_jump_agrees_step_for_step(string, jump_law, monkeypatc
     np.testing.assert_allclose(compiled.data, transcribed.data, rtol=1e-9, atol=1e-6)
     for key in ("residual_evaluations", "max_evaluations_in_step", "failed_steps", "steps"):
         assert compiled.stats[key] == transcribed.stats[key], key
+
+
+def _accepted_residuals(simulator: Simulator, run, monkeypatch: pytest.MonkeyPatch
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Run through the transcription; for every step the residual at the torque it returned,
+    in units of the tolerance, and the evaluations the step took."""
+    ratios, evaluations = [], []
+    solve = reference_loop.solve_torque
+
+    def checked(kernels, torque, w_star, a_star, z, params, constants, rtol, max_iter):
+        found = solve(kernels, torque, w_star, a_star, z, params, constants, rtol, max_iter)
+        if found[6] == 1:  # a root (not a bracket at a jump of R)
+            value = float(kernels.residual(found[0], w_star, a_star, z, params, constants)[0])
+            ratios.append(abs(value) / (rtol * (1.0 + abs(found[0]))))
+            evaluations.append(found[5])
+        return found
+
+    monkeypatch.setattr(reference_loop, "solve_torque", checked)
+    monkeypatch.setattr(simulator, "_integrate",
+                        lambda plan: reference_loop.integrate(simulator.kernels, plan))
+    run(simulator)
+    monkeypatch.undo()
+    return np.asarray(ratios), np.asarray(evaluations)
+
+
+@pytest.mark.parametrize("case", ["printed law from rest, with eta", "sticking law"])
+def test_a_step_accepted_without_evaluating_meets_the_tolerance(string, monkeypatch, case):
+    """The driver accepts the root of the quadratic Taylor model unevaluated when the cubic term
+    is far below the tolerance and the step stays within the kernel's reach (half the distance
+    to zero speed and half of each switch's width). Evaluated afterwards, every such root meets
+    |R| <= tol: through the start from rest, where the bit speed crosses the law's kink at
+    zero, through the hysteresis switch (without the reach, steps from a saturated side across
+    it missed the tolerance by up to 1e9), and through stick phases."""
+    simulator = Simulator(string, BitRockLaw.named("paper"), dt=0.02)
+    if case == "sticking law":
+        ratios, evaluations = _accepted_residuals(
+            simulator, lambda s: s.run(6.0, 40.0, STICKING), monkeypatch)
+    else:
+        psd = ModelParameters.read(resource_path(PAPER_PARAMETERS)).psd
+        eta = GaussianProcess(psd, dt=0.02, duration=40.0).sample(3)
+        ratios, evaluations = _accepted_residuals(
+            simulator, lambda s: s.run(12.6, 40.0, PAPER, eta=eta), monkeypatch)
+    assert ratios.size > 1500
+    assert np.mean(evaluations == 1) > 0.3  # the acceptance is exercised, not bypassed
+    assert ratios.max() <= 1.0

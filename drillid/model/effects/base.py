@@ -168,6 +168,18 @@ class Effect:
     def torque_scale(self, inputs: LawInputs, p: Mapping[str, Any]) -> Any:
         return 1.0
 
+    def switch_widths(self, inputs: LawInputs, p: Mapping[str, Any]) -> dict[str, Any]:
+        """Widths of the sharp switches this effect adds, in ``"speed"`` [rad/s] and
+        ``"acceleration"`` [rad/s^2] (a ``tanh(k x)`` has width ``1 / k``); none by default.
+
+        The integrator accepts the root of the torque equation's Taylor model without
+        evaluating the law there only while the step moves the bit speed and acceleration by
+        less than half of every declared width: a saturated switch looks flat to its
+        derivatives, and one step further on it has flipped. An effect whose torque switches
+        sharply must declare it.
+        """
+        return {}
+
     def simulation_inputs(self, signals: Mapping[str, Any]) -> dict[str, Any]:
         """Dynamic-level hook: ``Simulator.run`` keyword inputs this effect sets from a record.
 

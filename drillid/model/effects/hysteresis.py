@@ -34,3 +34,6 @@ class Hysteresis(Effect):
 
     def speed_factor(self, inputs, p):
         return 1.0 + p["beta1"] * ca.tanh(p["beta2"] * inputs.acceleration)
+
+    def switch_widths(self, inputs, p):
+        return {"acceleration": 1.0 / p["beta2"]}

@@ -73,3 +73,6 @@ class Stiction(Effect):
     def extra_torque(self, inputs, p):
         w = inputs.speed
         return p["gain"] * ca.exp(-((w / p["speed"]) ** 2)) * ca.tanh(SIGN_STEEPNESS_S_RAD * w)
+
+    def switch_widths(self, inputs, p):
+        return {"speed": ca.fmin(1.0 / SIGN_STEEPNESS_S_RAD, p["speed"])}
