@@ -69,6 +69,8 @@ def format_table(name: str, rows: list[dict]) -> str:
 def format_markdown(results: dict, names: list[str]) -> str:
     """The benchmark page (docs/benchmarks.md) of the cases ``names``."""
     command = "drillid bench" + (" --quick" if results["quick"] else "")
+    if list(names) != list(CASES):
+        command += f" --cases {','.join(names)}"  # the page says which cases it holds
     lines = [
         "# Benchmarks",
         "",

@@ -65,7 +65,7 @@ from drillid.identify.policy import (
     on_bound_report,
 )
 from drillid.identify.preprocessing import prepare_smoothed
-from drillid.identify.problem import LawProblem, LawSamples
+from drillid.identify.problem import WARM_START_OPTIONS, LawProblem, LawSamples
 from drillid.identify.start import least_squares_b0, perturbed_starts, starting_values
 from drillid.identify.uncertainty import (
     CovarianceEstimate,
@@ -426,10 +426,13 @@ class LawFit:
         records: list[dict[str, Any]] = []
         ipopt_seconds = evaluation_seconds = 0.0
 
-        def solve(core: LawProblem, z0: np.ndarray, hessian: str | None = None) -> dict[str, Any]:
+        def solve(core: LawProblem, z0: np.ndarray, hessian: str | None = None,
+                  warm: bool = False) -> dict[str, Any]:
             nonlocal ipopt_seconds, evaluation_seconds
             hessian = hessian or self.hessian
-            solution = core.solve(z0, hessian=hessian, options=self._solve_options(hessian))
+            # The user's ipopt_options (in _solve_options) win over the warm start's.
+            options = {**(WARM_START_OPTIONS if warm else {}), **self._solve_options(hessian)}
+            solution = core.solve(z0, hessian=hessian, options=options)
             ipopt_seconds += solution.seconds
             evaluation_seconds += solution.evaluation_seconds
             return {"status": solution.status, "objective": solution.objective,
@@ -468,10 +471,20 @@ class LawFit:
         good = [r for r in records if r["success"]]
         if good and screen > 1:
             chosen = min(good, key=lambda r: r["objective"])
-            polished = solve(problem, chosen["z"])
-            if not polished["success"] and self.hessian != "exact":
-                polished = solve(problem, chosen["z"], "exact")
-                polished["retried_exact_hessian"] = True
+            # A warm start: Ipopt's default bound push (1e-2) moved a parameter resting on its
+            # bound (beta2 at 500, the switch a step) far enough that the polish ended 12 times
+            # above its start's objective on a 600-s twin, reporting success; pushed by 1e-8 it
+            # keeps the screened optimum. A polish that still ends above its start, or fails,
+            # is retried with the exact Hessian.
+            polished = solve(problem, chosen["z"], warm=True)
+            start_objective = problem.objective(np.clip(chosen["z"], problem.lower, problem.upper))
+            worse = polished["objective"] > start_objective * (1 + 1e-6)
+            if (not polished["success"] or worse) and self.hessian != "exact":
+                retry = solve(problem, chosen["z"], "exact", warm=True)
+                retry["retried_exact_hessian"] = True
+                if retry["success"] and (not polished["success"]
+                                         or retry["objective"] < polished["objective"]):
+                    polished = retry
             polished.update(start=chosen["start"], values=chosen["values"], stage="full",
                             final=finals(polished["z"]))
             records.append(polished)

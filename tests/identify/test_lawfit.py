@@ -229,3 +229,26 @@ def test_predict_and_unfitted_errors():
     speed = np.array([5.0, 10.0])
     assert np.allclose(fit.predict(speed, 0.0), LAW.evaluate(speed, 0.0, fit.params_))
     assert isinstance(fit.data_.frame, pd.DataFrame)
+
+
+@pytest.mark.slow
+def test_polishing_on_every_sample_keeps_the_screened_optimum(tmp_path):
+    """A long record is fitted from every start on a subset of its samples (screening), and the
+    best is polished on all of them. On this 600-s sticking twin (the CYCLES benchmark's) that
+    best rests on a bound (beta2 = 500, the hysteresis a step); Ipopt's default bound push
+    moved it, and the polish ended 12 times above its start's objective on every sample, with
+    b2 = b3 = beta1 = 0, while reporting success. Polished as the warm start it is, its
+    objective stays that of the screened optimum."""
+    from drillid.identify.calibration import calibrate_file
+    from drillid.resources import FIELD_STRING, resource_path
+    from drillid.synth import write_record
+
+    truth = {"b2": 2.0, "b3": 2.0, "b4": 0.3, "b5": 1.1}
+    data, _ = write_record(tmp_path / "twin.csv", None, law_values=truth, duration=600.0,
+                           seed=5)
+    fit = calibrate_file(data, string=resource_path(FIELD_STRING))["fit"]
+    screened = min(s["objective"] for s in fit.starts_ if s["stage"] == "screen")
+    polished = [s for s in fit.starts_ if s["stage"] == "full"]
+    assert len(polished) == 1  # the record is long enough to be screened
+    assert fit.objective_ <= 1.05 * screened
+    assert fit.params_["b2"] > 0.5 and fit.params_["beta1"] > 0.05  # not the collapsed law
