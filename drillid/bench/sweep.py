@@ -125,7 +125,10 @@ def run(quick: bool = False) -> dict:
     # Sub-sweep on 1 and 2 workers, the same plan. The scaling compares the work phase only:
     # each pool is started and warmed (every worker spawned, kernels loaded) before the clock
     # starts, since the start-up (about 1-2 s) would otherwise dominate a short sub-sweep.
-    samples = 3 if quick else 10
+    # 80 realizations (some 2 s of work on two workers), each pool timed twice and the
+    # faster pass kept, for both pool sizes alike: on this shared VM a single 1-s pass moved
+    # the scaling between 1.6 and 1.9 from one run to the next.
+    samples = 3 if quick else 20
     grid = omega_grid(6, 27, 7)  # 6, 13, 20, 27: cheap and costly speeds alike
     sub = SweepConfig.from_parameters(model, string, grid, samples=samples, duration=duration)
     spec = sub.simulation_spec()
@@ -137,9 +140,12 @@ def run(quick: bool = False) -> dict:
         warm = make_tasks(sub, [(0, 0)] * (2 * workers), 1)
         for _ in executor.map_unordered(spec, warm):
             pass
-        started = time.perf_counter()
-        rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
-        work[workers] = time.perf_counter() - started
+        passes = []
+        for _ in range(1 if quick else 2):
+            started = time.perf_counter()
+            rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
+            passes.append(time.perf_counter() - started)
+        work[workers] = min(passes)
         executor.close()
         failed = sum(row["status"] != "ok" for row in rows)
         if failed:
