@@ -27,7 +27,14 @@ from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
 from drillid.sweep.executors import DaskExecutor, LocalExecutor, available_cores
-from drillid.sweep.plan import SimulationSpec, SweepConfig, Task, make_tasks, omega_grid
+from drillid.sweep.plan import (
+    SimulationSpec,
+    SweepConfig,
+    Task,
+    default_chunk,
+    make_tasks,
+    omega_grid,
+)
 from drillid.sweep.run import run_sweep
 
 logger = logging.getLogger(__name__)
@@ -135,6 +142,9 @@ def run(quick: bool = False) -> dict:
     tasks = make_tasks(sub, list(sub.items()), 1)
     work = {}
     for workers in (1, 2):
+        # Tasks as run_sweep makes them for this pool (default_chunk: about 8 per worker), so
+        # the scaling is the sweep's, with its per-task traffic.
+        pool_tasks = make_tasks(sub, list(sub.items()), default_chunk(len(tasks), workers))
         executor = LocalExecutor(workers)
         executor.start(spec)
         warm = make_tasks(sub, [(0, 0)] * (2 * workers), 1)
@@ -143,7 +153,8 @@ def run(quick: bool = False) -> dict:
         passes = []
         for _ in range(1 if quick else 2):
             started = time.perf_counter()
-            rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
+            rows = [row for _, batch in executor.map_unordered(spec, pool_tasks)
+                    for row in batch]
             passes.append(time.perf_counter() - started)
         work[workers] = min(passes)
         executor.close()
