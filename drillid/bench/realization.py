@@ -122,9 +122,9 @@ class _StageClock:
             self.steps = plan.steps
             return output
 
-        def metrics(result: SimulationResult) -> Any:
+        def metrics(result: SimulationResult, *args: Any) -> Any:
             started = time.perf_counter()
-            values = metrics_of(result)
+            values = metrics_of(result, *args)
             self.seconds["metrics"] += time.perf_counter() - started
             return values
 

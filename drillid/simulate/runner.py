@@ -87,6 +87,8 @@ class StepPlan:
     record_top
         Whether the top's columns (speed, torque, motor torque) are computed; when False they
         are NaN and the loop saves their observation at every step.
+    output_t0
+        Time of the first output row [s] (rows at ``output_t0 + j output_dt``).
     """
 
     state: np.ndarray
@@ -102,6 +104,7 @@ class StepPlan:
     max_iter: int
     speed_limit: float
     record_top: bool = True
+    output_t0: float = 0.0
 
 
 class LoopOutput(NamedTuple):
@@ -121,7 +124,8 @@ def run_driver(compiled: CompiledKernels, plan: StepPlan) -> LoopOutput:
         plan.steps, plan.dt, 0.0, state, 0.0, plan.inputs.shape[0], 0.0, plan.input_dt,
         plan.inputs.shape[1], np.ascontiguousarray(plan.inputs),
         np.ascontiguousarray(plan.params), np.ascontiguousarray(plan.constants), plan.rtol,
-        plan.max_iter, plan.speed_limit, plan.output_rows, 0.0, plan.output_dt, out, raw,
+        plan.max_iter, plan.speed_limit, plan.output_rows, plan.output_t0, plan.output_dt, out,
+        raw,
         int(plan.record_top),
     )
     return LoopOutput(out, raw, int(status))
@@ -277,6 +281,7 @@ class Simulator:
         input_dt: float = 0.02,
         state: np.ndarray | None = None,
         record_top: bool = True,
+        output_from: float = 0.0,
     ) -> SimulationResult:
         """Simulate ``duration`` seconds from a string at rest (Eq. 10) or from ``state``.
 
@@ -302,6 +307,10 @@ class Simulator:
         record_top
             False leaves the top's columns (speed, torque, motor torque) NaN and saves their
             computation (Monte Carlo work keeps only the bit's response).
+        output_from
+            Keep the output rows from the last grid time before this one [s] (the grid stays
+            ``j output_dt``): a steady state needs no record of the transient, and the rows
+            before it are not stored.
 
         Raises
         ------
@@ -315,6 +324,9 @@ class Simulator:
             raise ConfigError(f"top speed omega must be a positive number of rad/s, got {omega}")
         if not (math.isfinite(duration) and duration > 0):
             raise ConfigError(f"duration must be a positive number of seconds, got {duration}")
+        if not (math.isfinite(output_from) and 0.0 <= output_from < duration):
+            raise ConfigError(f"output_from must lie in [0, duration = {duration:g}) s, got "
+                              f"{output_from}")
         p = self.law.vector(params)
         inputs, in_dt = input_table(self.law, omega, duration, eta, top_speed, channels,
                                     input_dt)
@@ -329,10 +341,13 @@ class Simulator:
             if state.shape != x0.shape:
                 raise ConfigError(f"state must have shape {x0.shape}, got {state.shape}")
             x0[:] = state
+        # The grid row before output_from, so the record covers it whatever the rounding.
+        first_row = max(int(math.floor(output_from / self.output_dt + 1e-9)) - 1, 0)
         plan = StepPlan(
             state=x0,
             steps=int(math.ceil(duration / self.dt - 1e-9)),
-            output_rows=int(math.floor(duration / self.output_dt + 1e-9)) + 1,
+            output_rows=int(math.floor(duration / self.output_dt + 1e-9)) + 1 - first_row,
+            output_t0=first_row * self.output_dt,
             inputs=inputs, input_dt=in_dt, params=p, constants=self.constants, dt=self.dt,
             output_dt=self.output_dt, rtol=self.rtol, max_iter=self.max_iter,
             # Far beyond any physical bit speed (50 times the top speed), so only a numerical
@@ -343,6 +358,10 @@ class Simulator:
         started = time.perf_counter()
         out, raw, status = self._integrate(plan)
         wall = time.perf_counter() - started
+        if first_row:
+            # The grid's own times (the loop's out_t0 + j dt differs from them in the last
+            # bit), so a window selects the same rows as in a record from t = 0.
+            out[:, 0] = (first_row + np.arange(out.shape[0])) * self.output_dt
         stats = self._stats(raw, plan.steps)
         self._raise_for_status(status, stats, plan)
         # The nominal speed is the set speed's mean (column 5 is the top's own speed, which

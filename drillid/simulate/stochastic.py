@@ -202,24 +202,37 @@ class StochasticSimulator:
         return self.simulator.run(omega, duration, self.values, eta=eta, input_dt=self.input_dt,
                                   record_top=record_top)
 
-    def metrics(self, result: SimulationResult) -> ResponseMetrics:
-        """Steady-state metrics of a run with this simulator's window and stick threshold."""
-        return result.metrics(steady_from=self.steady_from, stick_threshold=self.stick_threshold)
+    def metrics(self, result: SimulationResult, window_start: float | None = None
+                ) -> ResponseMetrics:
+        """Steady-state metrics of a run with this simulator's window and stick threshold
+        (``window_start`` [s] overrides the window's start)."""
+        start = self.steady_from if window_start is None else window_start
+        return result.metrics(steady_from=start, stick_threshold=self.stick_threshold)
+
+    def window_start(self, duration: float) -> float:
+        """Start of the steady-state window of a run of ``duration`` seconds [s]."""
+        return 0.5 * float(duration) if self.steady_from is None else float(self.steady_from)
 
     def realization(self, omega: float, duration: float, seed: SeedLike | None
                     ) -> RealizationOutcome:
         """Summary of one realization; integration failures are returned, not raised."""
+        eta = None if seed is None or self.psd is None else self.eta(duration, seed)
+        start = self.window_start(duration)
         try:
-            # Only the bit's response is summarised: the top's columns are not computed.
-            result = self.run(omega, duration, seed, record_top=False)
+            # Only the bit's response in the steady-state window is summarised: the top's
+            # columns are not computed and the transient's rows not stored (half the output
+            # of a 2000-s run, less memory traffic per worker).
+            result = self.simulator.run(omega, duration, self.values, eta=eta,
+                                        input_dt=self.input_dt, record_top=False,
+                                        output_from=start if 0 < start < duration else 0.0)
         except IntegratorBlowUpError as error:
             logger.warning("realization at Omega = %g rad/s blew up: %s", omega, error)
             return RealizationOutcome(omega=float(omega), status=STATUS_BLOWUP, reason=str(error))
         except SimulationError as error:
             logger.warning("realization at Omega = %g rad/s failed: %s", omega, error)
             return RealizationOutcome(omega=float(omega), status=STATUS_FAILED, reason=str(error))
-        eta_std = float(np.std(result.eta)) if seed is not None else 0.0
-        return RealizationOutcome.from_metrics(self.metrics(result), eta_std)
+        eta_std = float(np.std(eta)) if eta is not None else 0.0
+        return RealizationOutcome.from_metrics(self.metrics(result, start), eta_std)
 
 
 @dataclass

@@ -142,9 +142,9 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
                 else np.full(3, math.nan))
     previous = np.array([0.0, w, a, tob, z_prev[1], *observed])
     j = 0
-    while j < plan.output_rows and j * plan.output_dt <= 1e-9 * plan.dt:
+    while j < plan.output_rows and plan.output_t0 + j * plan.output_dt <= 1e-9 * plan.dt:
         out[j] = previous
-        out[j, 0] = j * plan.output_dt
+        out[j, 0] = plan.output_t0 + j * plan.output_dt
         j += 1
     status = STATUS_OK
     tob_before = tob
@@ -174,10 +174,11 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
         if plan.record_top:
             observed = np.asarray(kernels.observe(x, torque, z_next, c)).ravel()
         row = np.array([t, w, a, recorded, z_next[1], *observed])
-        while j < plan.output_rows and j * plan.output_dt <= t + 1e-9 * plan.dt:
-            fraction = (j * plan.output_dt - previous[0]) / plan.dt
+        while j < plan.output_rows and plan.output_t0 + j * plan.output_dt <= t + 1e-9 * plan.dt:
+            tj = plan.output_t0 + j * plan.output_dt
+            fraction = (tj - previous[0]) / plan.dt
             out[j] = previous + fraction * (row - previous)
-            out[j, 0] = j * plan.output_dt
+            out[j, 0] = tj
             j += 1
         previous = row
         z_prev = z_next
