@@ -12,6 +12,7 @@ from drillid.model.psd import PaperPSD
 from drillid.model.string import StringDescription
 from drillid.simulate.stochastic import (
     STATUS_FAILED,
+    RealizationOutcome,
     StochasticSimulator,
     stick_slip_statistics,
 )
@@ -144,3 +145,28 @@ def test_bad_input_is_refused(simulator):
     with pytest.raises(ConfigError, match="no PSD"):
         StochasticSimulator(simulator.simulator.string, simulator.law, psd=None,
                             simulator=simulator.simulator).eta(10.0, 0)
+
+
+def test_a_realization_summarises_the_same_window_as_a_full_record(sticking):
+    """A realization stores only its steady-state window (output_from) and skips the top's
+    columns (record_top=False); its summary is the one of the full record, computed here from
+    a run that keeps every row, to rounding (the window's rows are the same grid points)."""
+    seed = realization_seed(3, 1, 4)
+    outcome = sticking.realization(12.6, 200.0, seed)
+    full = sticking.run(12.6, 200.0, seed)
+    assert np.isfinite(full.top_speed).all()
+    expected = RealizationOutcome.from_metrics(
+        sticking.metrics(full), float(np.std(full.eta)))
+    assert outcome.n_stick == expected.n_stick > 0  # a sticking case: durations compared
+    for name in ("gamma", "speed_min", "speed_max", "stick_mean_s", "slip_mean_s", "period_s",
+                 "eta_std"):
+        assert getattr(outcome, name) == pytest.approx(getattr(expected, name), rel=1e-12)
+    window = sticking.simulator.run(12.6, 200.0, sticking.values, output_from=100.0,
+                                    record_top=False, eta=sticking.eta(200.0, seed))
+    assert window.time[0] < 100.0 <= window.time[1]
+    kept = full.time >= window.time[0]
+    np.testing.assert_array_equal(window.time, full.time[kept])
+    np.testing.assert_allclose(window.bit_speed, full.bit_speed[kept], rtol=0, atol=1e-12)
+    assert np.isnan(window.top_speed).all()
+    with pytest.raises(ConfigError, match="output_from"):
+        sticking.simulator.run(12.6, 200.0, sticking.values, output_from=200.0)
