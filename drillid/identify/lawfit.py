@@ -471,20 +471,25 @@ class LawFit:
         good = [r for r in records if r["success"]]
         if good and screen > 1:
             chosen = min(good, key=lambda r: r["objective"])
-            # A warm start: Ipopt's default bound push (1e-2) moved a parameter resting on its
-            # bound (beta2 at 500, the switch a step) far enough that the polish ended 12 times
-            # above its start's objective on a 600-s twin, reporting success; pushed by 1e-8 it
-            # keeps the screened optimum. A polish that still ends above its start, or fails,
-            # is retried with the exact Hessian.
-            polished = solve(problem, chosen["z"], warm=True)
+            polished = solve(problem, chosen["z"])
+            if not polished["success"] and self.hessian != "exact":
+                polished = solve(problem, chosen["z"], "exact")
+                polished["retried_exact_hessian"] = True
             start_objective = problem.objective(np.clip(chosen["z"], problem.lower, problem.upper))
-            worse = polished["objective"] > start_objective * (1 + 1e-6)
-            if (not polished["success"] or worse) and self.hessian != "exact":
-                retry = solve(problem, chosen["z"], "exact", warm=True)
-                retry["retried_exact_hessian"] = True
-                if retry["success"] and (not polished["success"]
-                                         or retry["objective"] < polished["objective"]):
-                    polished = retry
+            if not polished["success"] or polished["objective"] > start_objective * (1 + 1e-6):
+                # The polish ended above its start: Ipopt's default bound push (1e-2) moved a
+                # parameter resting on its bound (beta2 at 500, the switch a step) far enough
+                # to lose the screened optimum; on a 600-s twin it ended 12 times higher, with
+                # b2 = b3 = beta1 = 0, reporting success. Again as the warm start it is (push
+                # 1e-8), with the exact Hessian if that fails too; the best success is kept.
+                retries = [solve(problem, chosen["z"], warm=True)]
+                if not retries[0]["success"] and self.hessian != "exact":
+                    retries.append(solve(problem, chosen["z"], "exact", warm=True))
+                for retry in retries:
+                    retry["retried_warm_start"] = True
+                candidates = [r for r in [polished, *retries] if r["success"]]
+                if candidates:
+                    polished = min(candidates, key=lambda r: r["objective"])
             polished.update(start=chosen["start"], values=chosen["values"], stage="full",
                             final=finals(polished["z"]))
             records.append(polished)
