@@ -139,12 +139,16 @@ def run(quick: bool = False) -> dict:
     grid = omega_grid(6, 27, 7)  # 6, 13, 20, 27: cheap and costly speeds alike
     sub = SweepConfig.from_parameters(model, string, grid, samples=samples, duration=duration)
     spec = sub.simulation_spec()
-    tasks = make_tasks(sub, list(sub.items()), 1)
+    items = list(sub.items())
+
+    def sweep_tasks(workers: int) -> list[Task]:
+        # Tasks as run_sweep makes them for this many workers (default_chunk: about 8 per
+        # worker), so the scaling and the Dask ratio are the sweep's, with its task traffic.
+        return make_tasks(sub, items, default_chunk(len(items), workers))
+
     work = {}
     for workers in (1, 2):
-        # Tasks as run_sweep makes them for this pool (default_chunk: about 8 per worker), so
-        # the scaling is the sweep's, with its per-task traffic.
-        pool_tasks = make_tasks(sub, list(sub.items()), default_chunk(len(tasks), workers))
+        pool_tasks = sweep_tasks(workers)
         executor = LocalExecutor(workers)
         executor.start(spec)
         warm = make_tasks(sub, [(0, 0)] * (2 * workers), 1)
@@ -162,7 +166,7 @@ def run(quick: bool = False) -> dict:
         if failed:
             logger.warning("%d realizations failed in the B2 sub-sweep", failed)
     # The same sub-sweep on a Dask cluster, measured the same way (work phase of warm workers).
-    dask_work, dask_rows = _dask_work(spec, tasks, make_tasks(sub, [(0, 0)] * 4, 1), 2)
+    dask_work, dask_rows = _dask_work(spec, sweep_tasks(2), make_tasks(sub, [(0, 0)] * 4, 1), 2)
     failed = sum(row["status"] != "ok" for row in dask_rows)
     if failed:
         logger.warning("%d realizations failed in the B2 Dask sub-sweep", failed)
