@@ -371,3 +371,32 @@ def test_every_law_level_effect_compiles_into_the_simulator(string) -> None:
                                       for k, v in channels.items()})
     np.testing.assert_allclose(active.torque_on_bit, expected, rtol=1e-6)
     assert np.max(np.abs(active.torque_on_bit - plain.torque_on_bit)) > 500.0
+
+
+def test_switch_widths_are_declared_and_checked(effect_registry) -> None:
+    """The widths the integrator's reach is made of: the Coulomb tanh's 1/b1 and the
+    hysteresis' 1/beta2 at the paper's values; an effect naming another quantity is refused
+    with the two it may name."""
+    import casadi as ca
+
+    law = BitRockLaw.named("paper")
+    w, a, t, channels, p = law.symbols()
+    speed, acceleration = law.switch_widths(w, a, t, channels, p)
+    widths = ca.Function("widths", [w, a, t, channels, p], [speed, acceleration])
+    values = law.vector()
+    out = [float(v) for v in widths(1.0, 0.0, 0.0, np.zeros(0), values)]
+    named = dict(zip(law.parameters.names, values, strict=True))
+    assert out == pytest.approx([1.0 / named["b1"], 1.0 / named["beta2"]])
+
+    @register_effect
+    class Jerky(Effect):
+        name = "test_jerky"
+        summary = "test only: declares a width in jerk"
+
+        def switch_widths(self, inputs, p):
+            return {"jerk": 1.0}
+
+    jerky = law.with_effects("test_jerky")
+    w, a, t, channels, p = jerky.symbols()
+    with pytest.raises(ConfigError, match="test_jerky declares switch widths in jerk; use speed"):
+        jerky.switch_widths(w, a, t, channels, p)
