@@ -271,7 +271,8 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
              * of the law (tanh(b1 w), the hysteresis' tanh(beta2 a)). Beyond it the derivatives
              * of a saturated switch are exponentially small, and the step may have flipped it:
              * without this bound, steps crossing the hysteresis switch missed the tolerance by
-             * up to 1e9. w and a are linear in T; tob = R - T to the same second order. */
+             * up to 5e10 times (tests/simulate/test_driver.py with the reach removed). w and a
+             * are linear in T; tob = R - T to the same second order. */
             if (fabs(third) * fabs(step * step * step) <= 0.06 * rtol * (1.0 + fabs(next))) {
                 *w += consts[0] * step;
                 *a += consts[1] * step;

@@ -203,7 +203,7 @@ def test_a_step_accepted_without_evaluating_meets_the_tolerance(string, monkeypa
     to zero speed and half of each switch's width). Evaluated afterwards, every such root meets
     |R| <= tol: through the start from rest, where the bit speed crosses the law's kink at
     zero, through the hysteresis switch (without the reach, steps from a saturated side across
-    it missed the tolerance by up to 1e9), and through stick phases."""
+    it missed the tolerance by up to 5e10 times), and through stick phases."""
     simulator = Simulator(string, BitRockLaw.named("paper"), dt=0.02)
     if case == "sticking law":
         ratios, evaluations = _accepted_residuals(
