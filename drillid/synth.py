@@ -63,6 +63,7 @@ import numpy as np
 import pandas as pd
 
 from drillid import __version__
+from drillid.channels import STATE_CHANNELS
 from drillid.data.columns import COLUMNS
 from drillid.data.preprocess import moving_average, smoothing_window
 from drillid.errors import ConfigError
@@ -297,8 +298,9 @@ def _hidden_effect(hidden: str | None,
             f"no true value for parameter(s) {', '.join(missing)} of the hidden effect "
             f"{hidden!r}; pass hidden_values={{...}}"
         )
+    # The bit's angle is the simulation's own (drillid.channels.STATE_CHANNELS).
     unknown = sorted((set(effect.requires) | set(effect.varied_channels))
-                     - set(GENERATED_CHANNELS))
+                     - set(GENERATED_CHANNELS) - STATE_CHANNELS)
     if unknown:
         raise ConfigError(
             f"the hidden effect {hidden!r} needs channel(s) {', '.join(unknown)}, which the "
@@ -540,7 +542,7 @@ def generate(
     window_signals = {"time_s": sim_time[start:end] - warmup_s,
                       **{name: signal[start:end] for name, signal in signals.items()}}
     values = true_values(model_law, effect, truth, law_values, window_signals)
-    drive = ({} if effect is None else
+    drive = ({} if effect is None or effect.level != "dynamic" else
              effect.simulation_inputs({name: signals[name] for name in effect.requires}))
 
     simulator = _simulator(simulator, string, simulated_law, dt)
@@ -548,7 +550,7 @@ def generate(
                 simulated_law.label)
     result = simulator.run(
         omega, total, simulation_values(simulated_law, values, warmup_s), eta=eta, input_dt=dt,
-        channels={name: signals[name] for name in simulated_law.channels}, **drive,
+        channels={name: signals[name] for name in simulated_law.measured_channels}, **drive,
     )
     truth_result, keep = record_window(result, warmup_s)
 

@@ -15,8 +15,9 @@ from pathlib import Path
 PACKAGE = Path(__file__).resolve().parent.parent / "drillid"
 
 # Modules at the bottom that any layer may use: exceptions, parameter records, serialisation,
-# the compiler toolchain, shipped resources, and the version in drillid/__init__.py.
-BASE = {"drillid", "errors", "parameters", "serialize", "toolchain", "resources"}
+# the compiler toolchain, shipped resources, the channels a record implies (the bit's angle) and
+# the version in drillid/__init__.py.
+BASE = {"drillid", "errors", "parameters", "serialize", "toolchain", "resources", "channels"}
 LIBRARY = ["data", "model", "simulate", "identify", "synth", "diagnose", "sweep", "design"]
 ALLOWED: dict[str, set[str]] = {
     "errors": set(),
@@ -24,6 +25,7 @@ ALLOWED: dict[str, set[str]] = {
     "parameters": {"errors"},
     "serialize": {"errors"},
     "resources": {"errors"},
+    "channels": {"errors"},
     "drillid": set(),
     "data": BASE,
     "model": BASE | {"data"},

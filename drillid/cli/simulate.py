@@ -10,6 +10,7 @@ import click
 
 from drillid.cli.common import (
     apply_top_drive,
+    effect_file_option,
     json_option,
     out_file_option,
     params_option,
@@ -112,9 +113,10 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
     string = apply_top_drive(StringDescription.from_toml(string_path), top_drive)
     parameters = ModelParameters.read(params)
     string = parameters.apply_to_string(string)
-    if parameters.law.channels:
+    if parameters.law.measured_channels:
         raise click.UsageError(
-            f"the law in {params} needs measured channels ({', '.join(parameters.law.channels)});"
+            f"the law in {params} needs measured channels "
+            f"({', '.join(parameters.law.measured_channels)});"
             " simulate it with `drillid compare` on the measurement file instead"
         )
     step, choice = resolve_step(dt, string, parameters.law, parameters.values, [omega],
@@ -141,6 +143,7 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
                aliases=("--config",))
 @top_drive_option()
 @params_option(help="Bit-rock parameter file (as written by `drillid calibrate`).")
+@effect_file_option()
 @speed_option(default=None, help="Top-drive speed [rad/s].")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
               help="Simulated time [s].")
@@ -155,8 +158,13 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
 @reports_errors
 def simulate(string_path: Path, top_drive: tuple[str, dict[str, float]] | None, params: Path,
              omega: float, duration: float, scheme: str, dt: float | None, seed: int | None,
-             out: Path | None, json_path: Path | None, report_dir: Path | None) -> None:
+             out: Path | None, json_path: Path | None, report_dir: Path | None,
+             effect_files: tuple[Path, ...] = ()) -> None:
     """Simulate the string at top speed OMEGA and report the steady-state response."""
+    from drillid.model.effects import load_effect_file
+
+    for path in effect_files:
+        load_effect_file(path)
     string, result, metrics = run_model(string_path, params, omega, duration, scheme, dt, seed,
                                         top_drive=top_drive)
     summary = run_summary(string, result, metrics, params)

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from drillid.channels import derivable
 from drillid.data.checks import fill_gaps
 from drillid.data.load import Measurements
 from drillid.data.prepared import PreparedData
@@ -110,8 +111,8 @@ def compare_law(
         Speed smoothing and acceleration estimate (:mod:`drillid.identify.preprocessing`):
         ``"auto"`` chooses it with this law's structure, as the calibration does.
     """
-    missing = [c for c in law.channels
-               if c not in (data.frame if isinstance(data, Measurements) else data).columns]
+    given = (data.frame if isinstance(data, Measurements) else data).columns
+    missing = [c for c in law.channels if c not in given and not derivable(c, given)]
     if missing:
         raise DataError(
             f"the model {law.label} needs column(s) {', '.join(missing)}, which the data lacks; "

@@ -29,6 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from drillid.channels import STATE_CHANNELS
 from drillid.errors import ConfigError
 from drillid.model.effects import Effect, LawInputs, get_effect
 from drillid.parameters import PAPER, Parameter, ParameterSet
@@ -139,6 +140,12 @@ class BitRockLaw:
     def channels(self) -> list[str]:
         """Measured channels (canonical columns) the law-level effects need, sorted."""
         return sorted({c for e in self.law_effects for c in e.requires})
+
+    @property
+    def measured_channels(self) -> list[str]:
+        """The :attr:`channels` a simulation must be given as inputs: all but those it makes
+        from its own state (the bit's angle, :data:`drillid.channels.STATE_CHANNELS`)."""
+        return [c for c in self.channels if c not in STATE_CHANNELS]
 
     @property
     def required_columns(self) -> list[str]:

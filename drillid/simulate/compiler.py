@@ -79,6 +79,7 @@ class CompiledKernels:
             ctypes.c_long, ctypes.c_double, ctypes.c_double, ctypes.c_int, double_p,
             double_p, double_p, ctypes.c_double, ctypes.c_int, ctypes.c_double,
             ctypes.c_long, ctypes.c_double, ctypes.c_double, double_p, double_p, ctypes.c_int,
+            ctypes.c_int,
         ]
         self.run = run
 

@@ -300,12 +300,19 @@ static int solve_torque(double *torque, double w_star, double a_star, const doub
  * stats[5] last applied torque.
  *
  * record_top = 0 skips drillid_observe and leaves the top's three columns NaN: a Monte Carlo
- * realization keeps only the bit's response, and the observation is 5-10 % of a step. */
+ * realization keeps only the bit's response, and the observation is 5-10 % of a step.
+ *
+ * angle_slot >= 0 is the position in z of the bit's angle (a law channel the run makes from
+ * its own state, drillid.channels.STATE_CHANNELS): the angle starts at 0 at t0 and is the
+ * integral of the bit speed. Each step's law sees the angle extrapolated from the step before,
+ * theta + dt w + dt^2 a / 2 (error O(dt^3) against the end of the step), and once the step is
+ * solved the angle advances by the Hermite rule dt (w0 + w1) / 2 + dt^2 (a0 - a1) / 12, exact
+ * for a speed cubic in time. */
 int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, long n_rows,
                 double in_t0, double in_dt, int n_cols, const double *inputs,
                 const double *params, const double *consts, double rtol, int max_iter,
                 double speed_limit, long n_out, double out_t0, double out_dt, double *out,
-                double *stats, int record_top) {
+                double *stats, int record_top, int angle_slot) {
     workspace work;
     const casadi_real *arg[DRILLID_MAX_ARGS];
     casadi_real *res[DRILLID_MAX_ARGS];
@@ -313,6 +320,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     double *xhat, *xnext;
     double torque = torque0, torque_before, torque_before2, w_star = 0.0, a_star = 0.0, residual = 0.0;
     double w = 0.0, a = 0.0, tob = 0.0, tob_before;
+    double theta = 0.0, w_before = 0.0, a_before = 0.0;
     double prev_row[OUT_COLUMNS], row[OUT_COLUMNS], observed[3] = {NAN, NAN, NAN};
     long n, j = 0, nx;
     int status = DRILLID_OK, converged, evaluations, k;
@@ -321,6 +329,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     for (k = 0; k < 6; ++k) stats[k] = 0.0;
     stats[4] = -1.0;
     if (n_cols + 1 > DRILLID_MAX_ARGS * 8) return DRILLID_BAD_ALLOC;
+    if (angle_slot > n_cols) return DRILLID_BAD_ALLOC; /* z holds the time and n_cols inputs */
     if (workspace_init(&work)) return DRILLID_BAD_ALLOC;
     drillid_update_work(&sz_arg, &sz_res, &sz_iw, &sz_w);
     nx = (long)drillid_update_sparsity_out(0)[0];
@@ -333,6 +342,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
 
     /* Kinematics and torque at the initial state (instantaneous problem: c_w = 0). */
     interpolate(t0, n_rows, in_t0, in_dt, n_cols, inputs, z_prev);
+    if (angle_slot >= 0) z_prev[angle_slot] = theta;
     arg[0] = x;
     arg[1] = z_prev;
     arg[2] = consts;
@@ -382,6 +392,9 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
     for (n = 1; n <= n_steps; ++n) {
         double t = t0 + n * dt;
         interpolate(t, n_rows, in_t0, in_dt, n_cols, inputs, z_next);
+        if (angle_slot >= 0) z_next[angle_slot] = theta + dt * w + 0.5 * dt * dt * a;
+        w_before = w;
+        a_before = a;
         arg[0] = x;
         arg[1] = &torque;
         arg[2] = z_prev;
@@ -424,6 +437,7 @@ int drillid_run(long n_steps, double dt, double t0, double *x, double torque0, l
             stats[4] = (double)n;
             break;
         }
+        theta += 0.5 * dt * (w_before + w) + dt * dt * (a_before - a) / 12.0;
         row[OUT_TIME] = t;
         row[OUT_SPEED] = w;
         row[OUT_ACCELERATION] = a;

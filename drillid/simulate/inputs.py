@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from drillid.channels import STATE_CHANNELS
 from drillid.errors import ConfigError
 from drillid.model.law import BitRockLaw
 
@@ -60,6 +61,15 @@ def input_table(
             f"channel(s) {', '.join(unknown)} are not used by the law "
             f"(it uses: {', '.join(law.channels) or 'none'})"
         )
+    given_state = sorted(set(channels) & STATE_CHANNELS)
+    if given_state:
+        raise ConfigError(
+            f"channel(s) {', '.join(given_state)} are made by the run from its own state (the "
+            "bit's angle is its integrated speed); do not pass them"
+        )
+    # The run fills its state channels itself (the driver's angle_slot); their columns of the
+    # table stay zero.
+    channels.update({c: 0.0 for c in law.channels if c in STATE_CHANNELS})
     missing = [c for c in law.channels if c not in channels]
     if missing:
         raise ConfigError(

@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from drillid.channels import BIT_ANGLE
 from drillid.errors import ConfigError, IntegratorBlowUpError, SimulationError
 from drillid.model.drives.system import driven_system
 from drillid.model.law import BitRockLaw
@@ -89,6 +90,10 @@ class StepPlan:
         are NaN and the loop saves their observation at every step.
     output_t0
         Time of the first output row [s] (rows at ``output_t0 + j output_dt``).
+    angle_slot
+        Position in the driver's input vector ``z`` of the bit's angle, a law channel the run
+        integrates from its own bit speed (:data:`drillid.channels.STATE_CHANNELS`); -1
+        when the law does not use it.
     """
 
     state: np.ndarray
@@ -105,6 +110,7 @@ class StepPlan:
     speed_limit: float
     record_top: bool = True
     output_t0: float = 0.0
+    angle_slot: int = -1
 
 
 class LoopOutput(NamedTuple):
@@ -113,6 +119,14 @@ class LoopOutput(NamedTuple):
     out: np.ndarray
     raw_stats: np.ndarray
     status: int
+
+
+def angle_slot(law: BitRockLaw) -> int:
+    """Position of the bit's angle in the driver's input vector ``z`` (``[t, eta, omega,
+    omega_dot, channels...]``), or -1 when the law does not use it."""
+    if BIT_ANGLE not in law.channels:
+        return -1
+    return len(BASE_INPUTS) + law.channels.index(BIT_ANGLE)
 
 
 def run_driver(compiled: CompiledKernels, plan: StepPlan) -> LoopOutput:
@@ -126,7 +140,7 @@ def run_driver(compiled: CompiledKernels, plan: StepPlan) -> LoopOutput:
         np.ascontiguousarray(plan.params), np.ascontiguousarray(plan.constants), plan.rtol,
         plan.max_iter, plan.speed_limit, plan.output_rows, plan.output_t0, plan.output_dt, out,
         raw,
-        int(plan.record_top),
+        int(plan.record_top), int(plan.angle_slot),
     )
     return LoopOutput(out, raw, int(status))
 
@@ -354,6 +368,7 @@ class Simulator:
             # explosion reaches it.
             speed_limit=50.0 * float(np.max(np.abs(inputs[:, 1]))) + 100.0,
             record_top=bool(record_top),
+            angle_slot=angle_slot(self.law),
         )
         started = time.perf_counter()
         out, raw, status = self._integrate(plan)

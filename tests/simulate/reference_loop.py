@@ -129,6 +129,9 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
     out = np.zeros((plan.output_rows, len(OUTPUT_COLUMNS)))
     x = np.array(plan.state, dtype=float)
     z_prev = interpolate(0.0, plan.inputs, plan.input_dt)
+    theta = 0.0  # the bit's angle, when the law uses it (plan.angle_slot >= 0)
+    if plan.angle_slot >= 0:
+        z_prev[plan.angle_slot] = theta
     w_star, a_star = (float(v) for v in kernels.start(x, z_prev, c))
     c_start = c.copy()
     c_start[Scheme.C_W], c_start[Scheme.C_A] = 0.0, c[Scheme.C_A0]
@@ -151,6 +154,9 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
     for n in range(1, plan.steps + 1):
         t = n * plan.dt
         z_next = interpolate(t, plan.inputs, plan.input_dt)
+        if plan.angle_slot >= 0:
+            z_next[plan.angle_slot] = theta + plan.dt * w + 0.5 * plan.dt**2 * a
+        w_before, a_before = w, a
         xhat, w_star, a_star = kernels.predict(x, torque, z_prev, z_next, c)
         guess = 3.0 * torque - 3.0 * torque_before + torque_before2  # the predictor
         torque_before2, torque_before = torque_before, torque
@@ -169,6 +175,7 @@ def integrate(kernels: Kernels, plan: StepPlan) -> LoopOutput:
         if not math.isfinite(w) or abs(w) > plan.speed_limit or not math.isfinite(torque):
             status, raw[4] = STATUS_BLOWUP, n
             break
+        theta += 0.5 * plan.dt * (w_before + w) + plan.dt**2 * (a_before - a) / 12.0
         recorded = 0.5 * (tob + tob_before) if converged == 2 else tob
         tob_before = tob
         if plan.record_top:

@@ -54,6 +54,20 @@ class Singular(Effect):
         return 10.0 * ca.sqrt(p["t_end"] - inputs.time)
 
 
+class Revolution(Effect):
+    """A torque modulated once per bit revolution: the law reads the bit's angle, which the
+    run integrates from its own bit speed (drillid.channels.STATE_CHANNELS)."""
+
+    name = "test_revolution"
+    summary = "test only: a torque modulated once per bit revolution"
+    requires = ("bit_angle_rad",)
+    parameters = ParameterSet.of(
+        [parameter("depth", "1", 0.05, -0.5, 0.5, SOURCE, "relative modulation")])
+
+    def torque_scale(self, inputs, p):
+        return 1.0 + p["depth"] * ca.sin(inputs.channels["bit_angle_rad"])
+
+
 @pytest.fixture(scope="module")
 def string() -> StringDescription:
     return StringDescription.from_toml(resource_path(FIELD_STRING))
@@ -216,3 +230,25 @@ def test_a_step_accepted_without_evaluating_meets_the_tolerance(string, monkeypa
     assert ratios.size > 1500
     assert np.mean(evaluations == 1) > 0.3  # the acceptance is exercised, not bypassed
     assert ratios.max() <= 1.0
+
+
+def test_a_law_of_the_bit_angle_agrees_step_for_step(string, monkeypatch):
+    # The angle is the driver's own state, extrapolated into each step and advanced by the
+    # Hermite rule: the transcription must do the same, step for step.
+    simulator = Simulator(string, BitRockLaw.named("paper", [Revolution()]))
+    compiled, transcribed = both(simulator, lambda s: s.run(12.6, 40.0), monkeypatch)
+    np.testing.assert_allclose(compiled.data, transcribed.data, rtol=1e-9, atol=1e-9)
+
+
+def test_the_law_sees_the_angle_the_bit_turned(string):
+    from drillid.channels import bit_angle
+
+    law = BitRockLaw.named("paper", [Revolution()])
+    result = Simulator(string, law, output_dt=0.005).run(12.6, 60.0)
+    time, speed = result.time, result.bit_speed
+    plain = BitRockLaw.named("paper").evaluate(speed, result.column("bit_acceleration_rad_s2"))
+    modulation = result.column("torque_on_bit_Nm") / plain - 1.0
+    # The angle integrated from the recorded speed (trapezoid on the 5-ms output grid) is the
+    # one the law saw: over 60 s (some 750 rad) the modulation is 0.05 sin(angle) to 1e-4.
+    expected = 0.05 * np.sin(bit_angle(time, speed))
+    assert np.max(np.abs(modulation - expected)) < 1e-4
