@@ -18,6 +18,7 @@ from drillid.cli.common import (
     out_file_option,
     page_default,
     parse_assignments,
+    quick_option,
     record_options,
     report_option,
     reports_errors,
@@ -275,4 +276,26 @@ def calibrate_lab_report(data_dir: Path | None, report_dir: Path | None) -> None
 
     folder = lab_data_folder(data_dir)
     page = write_lab_report(folder, page_default(report_dir, "--report", "docs"))
+    click.echo(f"wrote {page}")
+
+
+@click.command("identification-report")
+@report_option("Documentation folder the page identification.md goes into (default: docs/ of "
+               "the drillid checkout holding the working folder; required elsewhere).",
+               aliases=("--docs",))
+@quick_option("The compact cells (every level of every factor in three cells per regime) "
+              "instead of one factor at a time.")
+@reports_errors
+def identification_report(report_dir: Path | None, quick: bool) -> None:
+    """Run the default calibration on the independent generator's conventions matrix and write
+    docs/identification.md (inside a drillid checkout: the generator is test code)."""
+    from drillid.bench.identify import write_identification_page
+
+    def progress(row: dict) -> None:
+        click.echo(f"  {row['cell']}: curve {100 * row['curve_error']:.2f} %, slope "
+                   f"{row['slope']:.2f}, floor {1 + row['floor_error']:.2f} x true "
+                   f"({row['wall_s']:.0f} s)", err=True)
+
+    page = write_identification_page(page_default(report_dir, "--report", "docs"), quick,
+                                     progress)
     click.echo(f"wrote {page}")

@@ -41,8 +41,9 @@ from drillid.data.preprocess import segment_cycles, segment_phases
 from drillid.errors import DataError
 from drillid.serialize import read_toml, write_toml
 
-__all__ = ["CYCLE_STATISTICS", "DEFAULT_THRESHOLD_RAD_S", "MIN_CYCLES", "CycleStatistic",
-           "CycleTargets", "stick_onset_torque", "trace_statistics"]
+__all__ = ["CYCLE_STATISTICS", "DEFAULT_THRESHOLD_RAD_S", "MIN_CYCLES", "SPEED_STATISTICS",
+           "CycleStatistic", "CycleTargets", "record_cycle_statistics", "record_cycles",
+           "stick_onset_torque", "trace_statistics"]
 
 #: name -> (unit, description) of every cycle statistic.
 CYCLE_STATISTICS: dict[str, tuple[str, str]] = {
@@ -161,38 +162,20 @@ class CycleTargets:
                 + ("; or give the top speed (omega_rad_s)" if "top_speed_rad_s" in missing
                    else "")
             )
-        time = frame["time_s"].to_numpy(dtype=float)
-        speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
-        torque = frame["torque_on_bit_Nm"].to_numpy(dtype=float)
         omega = (float(np.mean(frame["top_speed_rad_s"].to_numpy(dtype=float)))
                  if omega_rad_s is None else float(omega_rad_s))
-        phases = segment_phases(speed, threshold_rad_s, time=time)
-        cycles = segment_cycles(time, speed, phases)
-        if len(cycles) < MIN_CYCLES:
+        table, threshold, kind = record_cycles(frame, omega, threshold_rad_s=threshold_rad_s)
+        if kind != "stick-slip" or len(table) < MIN_CYCLES:
             raise DataError(
-                f"the record has {len(cycles)} complete stick-slip cycle(s) (stick threshold "
-                f"{phases.threshold_rad_s:.3g} rad/s); cycle statistics need at least "
-                f"{MIN_CYCLES}, each from a slip onset to the next: use a longer record, or "
-                "one where the bit sticks (a record without stick has no cycles to fit)"
+                f"the record has {len(table) if kind == 'stick-slip' else 0} complete "
+                f"stick-slip cycle(s) (stick threshold {threshold:.3g} rad/s); cycle statistics "
+                f"need at least {MIN_CYCLES}, each from a slip onset to the next: use a longer "
+                "record, or one where the bit sticks (a record without stick has no cycles to "
+                "fit)"
             )
-        table = cycles.copy()
-        gammas, onset, top = [], [], []
-        for row in cycles.itertuples():
-            slip = slice(row.start_index, row.stick_index)
-            whole = slice(row.start_index, row.stop_index)
-            gammas.append((row.peak_speed_rad_s - float(np.min(speed[whole]))) / (2 * omega))
-            onset.append(stick_onset_torque(time, speed, torque, row.start_index,
-                                            row.stick_index + 1, phases.threshold_rad_s))
-            top.append(float(torque[row.start_index + int(np.argmax(speed[slip]))]))
-        table["gamma"] = gammas
-        table["torque_stick_onset_Nm"] = onset
-        table["torque_slip_top_Nm"] = top
-        columns = {"period_s": "period_s", "stick_s": "stick_s", "slip_s": "slip_s",
-                   "gamma": "gamma", "torque_stick_onset_Nm": "torque_stick_onset_Nm",
-                   "torque_slip_top_Nm": "torque_slip_top_Nm"}
         statistics = {}
-        for name, column in columns.items():
-            values = table[column].to_numpy(dtype=float)
+        for name in CYCLE_STATISTICS:
+            values = table[name].to_numpy(dtype=float)
             values = values[np.isfinite(values)]  # a slip that never reached 1 rad/s
             if values.size < MIN_CYCLES:
                 continue
@@ -202,7 +185,7 @@ class CycleTargets:
             spread = max(spread, 1e-6 * max(abs(float(np.mean(values))), 1e-9))
             statistics[name] = CycleStatistic(float(np.mean(values)), spread, len(values),
                                               source or "record")
-        return cls(statistics, omega, source, float(phases.threshold_rad_s), table)
+        return cls(statistics, omega, source, float(threshold), table)
 
     # ------------------------------------------------------------------ TOML
     @classmethod
@@ -267,6 +250,97 @@ class CycleTargets:
     def weights(self) -> dict[str, float]:
         """One over the squared spread of each statistic: its weight in a least-squares fit."""
         return {name: 1.0 / s.spread ** 2 for name, s in self.statistics.items()}
+
+
+#: The statistics of a record's cycles beyond :data:`CYCLE_STATISTICS`, shown by ``compare``.
+SPEED_STATISTICS = ("peak_speed_rad_s", "min_speed_rad_s")
+
+
+def record_cycles(frame: pd.DataFrame, omega_rad_s: float, *,
+                  threshold_rad_s: float | None = None) -> tuple[pd.DataFrame, float, str]:
+    """The cycles of a measured record, one row each: **the** definition of a record's cycle
+    statistics (``CycleTargets.from_record``, ``drillid compare``'s string level and
+    ``calibrate --level cycles`` all read them here).
+
+    A record whose bit sticks: every complete cycle from a slip onset to the next
+    (:func:`~drillid.data.preprocess.segment_phases` with its noise-robust stick threshold, or
+    ``threshold_rad_s``, and :func:`~drillid.data.preprocess.segment_cycles`). A record whose
+    bit never sticks: from one peak of the speed to the next (peaks at least half the dominant
+    period apart and standing out by a third of the speed's range), stick 0 s, the torque
+    "approaching stick" the one at the lowest speed, as :func:`trace_statistics` counts a
+    model that does not stick.
+
+    Returns
+    -------
+    (table, threshold, kind)
+        Columns :data:`CYCLE_STATISTICS` and :data:`SPEED_STATISTICS` (plus the sample indices
+        of a stick-slip cycle), the stick threshold [rad/s] and ``"stick-slip"``, ``"peaks"``
+        or ``"none"`` (no cycle at all).
+    """
+    from scipy.signal import find_peaks
+
+    from drillid.data.preprocess import dominant_period
+
+    time = frame["time_s"].to_numpy(dtype=float)
+    speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
+    torque = frame["torque_on_bit_Nm"].to_numpy(dtype=float)
+    phases = segment_phases(speed, threshold_rad_s, time=time)
+    threshold = float(phases.threshold_rad_s)
+    cycles = segment_cycles(time, speed, phases)
+    columns = [*CYCLE_STATISTICS, *SPEED_STATISTICS]
+    if len(cycles):
+        table = cycles.copy()
+        rows = {name: [] for name in ("gamma", "torque_stick_onset_Nm", "torque_slip_top_Nm",
+                                      "min_speed_rad_s")}
+        for row in cycles.itertuples():
+            slip = slice(row.start_index, row.stick_index)
+            whole = slice(row.start_index, row.stop_index)
+            lowest = float(np.min(speed[whole]))
+            rows["gamma"].append((row.peak_speed_rad_s - lowest) / (2 * omega_rad_s))
+            rows["torque_stick_onset_Nm"].append(stick_onset_torque(
+                time, speed, torque, row.start_index, row.stick_index + 1, threshold))
+            rows["torque_slip_top_Nm"].append(
+                float(torque[row.start_index + int(np.argmax(speed[slip]))]))
+            rows["min_speed_rad_s"].append(lowest)
+        for name, values in rows.items():
+            table[name] = values
+        return table, threshold, "stick-slip"
+    if bool(np.any(phases.stick)):
+        return pd.DataFrame(columns=columns), threshold, "none"
+    rate = 1.0 / float(np.median(np.diff(time))) if time.size > 1 else 1.0
+    period = dominant_period(speed, rate)
+    spread = float(np.ptp(speed)) if speed.size else 0.0
+    if not (math.isfinite(period) and spread > 1e-3 * omega_rad_s):
+        return pd.DataFrame(columns=columns), threshold, "none"
+    peaks, _ = find_peaks(speed, distance=max(1, int(0.5 * period * rate)),
+                          prominence=spread / 3.0)
+    rows_list = []
+    for first, last in zip(peaks[:-1], peaks[1:], strict=True):
+        low = first + int(np.argmin(speed[first:last + 1]))
+        cycle_period = float(time[last] - time[first])
+        rows_list.append({
+            "period_s": cycle_period, "stick_s": 0.0, "slip_s": cycle_period,
+            "gamma": (float(speed[first]) - float(speed[low])) / (2 * omega_rad_s),
+            "torque_stick_onset_Nm": float(torque[low]),
+            "torque_slip_top_Nm": float(torque[first]),
+            "peak_speed_rad_s": float(speed[first]), "min_speed_rad_s": float(speed[low]),
+        })
+    return pd.DataFrame(rows_list, columns=columns), threshold, "peaks"
+
+
+def record_cycle_statistics(frame: pd.DataFrame, omega_rad_s: float, *,
+                            threshold_rad_s: float | None = None) -> dict[str, float]:
+    """Means over the record's cycles (:func:`record_cycles`) of :data:`CYCLE_STATISTICS` and
+    :data:`SPEED_STATISTICS`, with ``n_cycles`` and ``stick_threshold_rad_s``; NaN where the
+    record has fewer than :data:`MIN_CYCLES` cycles."""
+    table, threshold, _ = record_cycles(frame, omega_rad_s, threshold_rad_s=threshold_rad_s)
+    out: dict[str, float] = {}
+    for name in (*CYCLE_STATISTICS, *SPEED_STATISTICS):
+        values = (table[name].to_numpy(dtype=float) if len(table) >= MIN_CYCLES
+                  else np.zeros(0))
+        values = values[np.isfinite(values)]
+        out[name] = float(np.mean(values)) if values.size else math.nan
+    return out | {"n_cycles": float(len(table)), "stick_threshold_rad_s": threshold}
 
 
 #: Bit speed at which the torque "when the bit stops" is read [rad/s] (or the stick threshold
@@ -357,14 +431,15 @@ def trace_statistics(
     Returns
     -------
     dict
-        Name -> mean over the complete cycles, plus ``n_cycles``; every statistic is NaN when
-        the trace holds no complete cycle (a steady rotation).
+        Name -> mean over the complete cycles (:data:`CYCLE_STATISTICS` and
+        :data:`SPEED_STATISTICS`), plus ``n_cycles``; every statistic is NaN when the trace
+        holds no complete cycle (a steady rotation).
     """
     time = np.asarray(time, dtype=float)
     speed = np.asarray(speed, dtype=float)
     torque = np.asarray(torque, dtype=float)
     magnitude = np.abs(speed)
-    nan = dict.fromkeys(CYCLE_STATISTICS, math.nan) | {"n_cycles": 0.0}
+    nan = dict.fromkeys((*CYCLE_STATISTICS, *SPEED_STATISTICS), math.nan) | {"n_cycles": 0.0}
     if time.size < 3:
         return nan
     slip_times, slip_positions = _crossings(time, magnitude, threshold_rad_s, rising=True)
@@ -388,11 +463,17 @@ def trace_statistics(
                     time, speed, torque, first, int(stick_positions[inside[0]]) + 2,
                     threshold_rad_s),
                 "torque_slip_top_Nm": _at(torque, peak_position),
+                "peak_speed_rad_s": peak, "min_speed_rad_s": float(np.min(speed[first:last])),
             })
     elif stick_times.size == 0 and slip_times.size == 0:
-        interior = (speed[1:-1] > speed[:-2]) & (speed[1:-1] >= speed[2:])
-        maxima = np.flatnonzero(interior & (speed[1:-1] > omega_rad_s)) + 1
-        if maxima.size >= 2 and float(np.ptp(speed)) > 1e-3 * omega_rad_s:
+        from scipy.signal import find_peaks
+
+        # The cycle's maxima, not every wiggle a varying drive or eta adds near a peak: above
+        # the top speed and standing out by a third of the speed's range, as record_cycles
+        # finds a record's.
+        spread = float(np.ptp(speed))
+        maxima, _ = find_peaks(speed, height=omega_rad_s, prominence=max(spread / 3.0, 1e-12))
+        if maxima.size >= 2 and spread > 1e-3 * omega_rad_s:
             peaks = [_peak(speed, int(i)) for i in maxima]
             for (peak, position), (_, next_position) in zip(peaks[:-1], peaks[1:], strict=True):
                 first, last = int(position), int(next_position) + 1
@@ -403,9 +484,10 @@ def trace_statistics(
                     "gamma": (peak - float(speed[low_index])) / (2.0 * omega_rad_s),
                     "torque_stick_onset_Nm": float(torque[low_index]),
                     "torque_slip_top_Nm": _at(torque, position),
+                    "peak_speed_rad_s": peak, "min_speed_rad_s": float(speed[low_index]),
                 })
     if not rows:
         return nan
     table = pd.DataFrame(rows)
-    return {name: float(table[name].mean()) for name in CYCLE_STATISTICS} | {
-        "n_cycles": float(len(rows))}
+    return {name: float(table[name].mean()) for name in (*CYCLE_STATISTICS, *SPEED_STATISTICS)
+            } | {"n_cycles": float(len(rows))}

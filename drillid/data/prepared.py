@@ -27,11 +27,13 @@ import numpy as np
 import pandas as pd
 from scipy.ndimage import maximum_filter1d
 
+from drillid.channels import derivable, derive
 from drillid.data.checks import fill_gaps, sampling_rate
 from drillid.data.load import Measurements
 from drillid.data.preprocess import (
     bit_acceleration,
     lowpass,
+    sample_whiteness,
     savgol_window,
     segment_phases,
     smooth_within_slip,
@@ -54,6 +56,15 @@ STICK_MARGIN_S = 0.15
 #: MIN_STICK_MARGIN_S.
 MARGIN_SLIP_FRACTION = 0.15
 MIN_STICK_MARGIN_S = 0.05
+#: A record whose torque noise is white from sample to sample (the ratio of
+#: :func:`~drillid.data.preprocess.sample_whiteness` at least this; 0.93-1.02 measured on
+#: unsmoothed twins, 0.6-0.7 after a 0.1-s moving average, 0.25 after a 2-Hz low-pass) was not
+#: smoothed before it was written; its stick margin is then this many samples (the speed
+#: threshold crossing is uncertain by about a sample). Measured on unsmoothed twins of an
+#: independent generator (tests/twins) with full stick: the low-speed end of the fitted curve
+#: is 1.7 % off the truth with the 0.15-s margin, 0.5 % with two samples.
+WHITE_SAMPLES = 0.85
+UNSMOOTHED_MARGIN_SAMPLES = 2
 
 
 def slip_mask(
@@ -110,8 +121,19 @@ def slip_mask(
 
 
 def default_margin(speed: np.ndarray, sample_rate_hz: float,
-                   stick_threshold_rad_s: float | None = None) -> float:
-    """The default stick margin of a record [s] (see :data:`STICK_MARGIN_S`)."""
+                   stick_threshold_rad_s: float | None = None,
+                   torque: np.ndarray | None = None) -> float:
+    """The default stick margin of a record [s] (see :data:`STICK_MARGIN_S`).
+
+    A record that was not smoothed before it was written (its torque noise is white from sample
+    to sample, :func:`~drillid.data.preprocess.sample_whiteness` at least
+    :data:`WHITE_SAMPLES`) has no stick to leak into its neighbours, and drillid's own
+    smoothing filters each slip phase on its own: its margin is :data:`UNSMOOTHED_MARGIN_SAMPLES`
+    samples. The rule below is for records smoothed before they were written (or without a
+    torque to tell).
+    """
+    if torque is not None and sample_whiteness(torque) >= WHITE_SAMPLES:
+        return UNSMOOTHED_MARGIN_SAMPLES / sample_rate_hz
     phases = segment_phases(speed, stick_threshold_rad_s, sample_rate_hz=sample_rate_hz)
     table = phases.table
     slips = table[(table["kind"] == "slip") & table["complete"]] if len(table) else table
@@ -168,6 +190,11 @@ class PreparedData:
     def frame(self) -> pd.DataFrame:
         return pd.DataFrame({TIME: self.time, SPEED: self.speed, ACCELERATION: self.acceleration,
                              TORQUE: self.torque, **self.channels})
+
+
+def _columns_of(data: Measurements | pd.DataFrame) -> list[str]:
+    frame = data.frame if isinstance(data, Measurements) else data
+    return list(getattr(frame, "columns", []))
 
 
 def _as_measurements(data: Measurements | pd.DataFrame, needed: Sequence[str]) -> Measurements:
@@ -247,21 +274,32 @@ def prepare_data(
         the fit's target, and white noise on it does not bias a least-squares fit.
         :func:`drillid.identify.preprocessing.select_smoothing` chooses it from the data.
     """
-    measurements = _as_measurements(data, [*REQUIRED, *channels])
+    columns_given = _columns_of(data)
+    # Channels the record implies (the bit's angle) are computed, not looked up.
+    derived = [c for c in channels if c not in columns_given and derivable(c, columns_given)]
+    measured = [c for c in channels if c not in derived]
+    measurements = _as_measurements(data, [*REQUIRED, *measured])
     frame = measurements.frame
     n = len(frame)
     rate = measurements.sample_rate_hz
-    columns = (SPEED, TORQUE, *channels)
+    columns = (SPEED, TORQUE, *measured)
     valid_fit = measurements.valid_for(*columns)
     time = frame[TIME].to_numpy(dtype=float)
     signals = {c: fill_gaps(frame[c].to_numpy(dtype=float), measurements.valid_for(c))
                for c in columns}
+    for name in derived:
+        # From the measured channels as recorded (gaps bridged), before any filter of ours.
+        signals[name] = derive(name, time, signals)
     if lowpass_hz is not None:
-        signals = {c: lowpass(v, rate, lowpass_hz) for c, v in signals.items()}
+        # A derived channel is computed from the record as given (the angle of the
+        # unfiltered speed), so it is not filtered again.
+        signals = {c: v if c in derived else lowpass(v, rate, lowpass_hz)
+                   for c, v in signals.items()}
     if margin_s is None:
         # From the speed before any smoothing of ours, so that every candidate smoothing of
         # one record leaves out the same samples.
-        margin_s = default_margin(signals[SPEED], rate, stick_threshold_rad_s)
+        margin_s = default_margin(signals[SPEED], rate, stick_threshold_rad_s,
+                                  torque=signals[TORQUE])
     # Phases and the sign of the speed come from the speed before any smoothing of ours: the
     # stick phases are what the smoothing must not cross, and every smoothing of one record
     # then sees the same phases.

@@ -460,6 +460,51 @@ def mean_cycle(
     return result
 
 
+def dominant_period(speed: np.ndarray, sample_rate_hz: float) -> float:
+    """Period [s] of the strongest oscillation of the speed (peak of its periodogram).
+
+    NaN when the record has no oscillation (a constant speed).
+    """
+    speed = np.asarray(speed, dtype=float)
+    centred = speed - float(np.mean(speed))
+    if centred.size < 16 or not np.any(centred):
+        return math.nan
+    spectrum = np.abs(np.fft.rfft(centred * np.hanning(centred.size))) ** 2
+    frequencies = np.fft.rfftfreq(centred.size, 1.0 / sample_rate_hz)
+    # Below two cycles per record a "period" is a trend, not an oscillation.
+    valid = frequencies > 2.0 / (centred.size / sample_rate_hz)
+    if not np.any(valid):
+        return math.nan
+    peak = float(frequencies[valid][np.argmax(spectrum[valid])])
+    return 1.0 / peak if peak > 0 else math.nan
+
+
+def sample_whiteness(signal: np.ndarray) -> float:
+    """How white a record's sample-to-sample noise is: the noise level seen by second
+    differences one sample apart over the level seen two samples apart.
+
+    Each level is the MAD of ``x[i+k] - 2 x[i] + x[i-k]`` over ``sqrt(6)``
+    (:func:`white_noise_std` for ``k = 1``). White noise gives the same level at both spacings
+    (a ratio of 1); noise smoothed before the record was written is correlated from sample to
+    sample and shows less at one sample than at two (measured: 0.6-0.7 after a 0.1-s moving
+    average at 50 Hz, 0.25 after a 2-Hz low-pass); a smooth signal without noise also gives a
+    small ratio. The torque channel is the telling one: its noise dominates its second
+    differences, while a stuck-and-released bit speed has sharp corners of its own. NaN for
+    fewer than 20 samples.
+    """
+    values = np.asarray(signal, dtype=float)
+    values = values[np.isfinite(values)]
+    if values.size < 20:
+        return math.nan
+
+    def level(k: int) -> float:
+        second = values[2 * k:] - 2.0 * values[k:-k] + values[:-2 * k]
+        return float(np.median(np.abs(second - np.median(second))))
+
+    spread = level(2)
+    return level(1) / spread if spread > 0 else math.nan
+
+
 def savgol_window(window_s: float, sample_rate_hz: float, polyorder: int = 3) -> int:
     """Odd Savitzky-Golay window length [samples] of ``window_s``, at least ``polyorder + 2``."""
     if not (math.isfinite(window_s) and window_s > 0):

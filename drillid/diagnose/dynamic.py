@@ -75,7 +75,6 @@ import pandas as pd
 
 from drillid.data.checks import fill_gaps
 from drillid.data.load import Measurements
-from drillid.data.preprocess import stick_threshold
 from drillid.diagnose.crossval import IMPROVEMENT_THRESHOLD, significance
 from drillid.diagnose.spectral import FALSE_ALARM, detect_line, harmonic_f_test, refine_peak
 from drillid.errors import ConfigError, DataError, FitError
@@ -191,7 +190,8 @@ def simulate_record(data: Measurements | pd.DataFrame, law: BitRockLaw,
     omega = float(np.mean(record_signals(data, ["top_speed_rad_s"])["top_speed_rad_s"]))
     if not (math.isfinite(omega) and omega > 0):
         raise DataError(f"the mean top speed is {omega:g} rad/s; the string must turn forwards")
-    channels = record_signals(data, law.channels) if law.channels else {}
+    # The bit's angle (a state channel) is the simulation's own, not the record's.
+    channels = record_signals(data, law.measured_channels) if law.measured_channels else {}
     warm = int(round(warmup_s / dt))
 
     def with_warmup(signal: np.ndarray) -> np.ndarray:
@@ -281,51 +281,11 @@ def slow_speed(speed: np.ndarray, window: int) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- string level
-def _cycle_statistics(metrics) -> dict[str, float]:
-    def mean(values):
-        return float(np.mean(values)) if len(values) else math.nan
-
-    return {
-        "period_s": float(metrics.period_s) if metrics.period_s else mean(
-            metrics.cycle_periods_s),
-        "stick_s": mean(metrics.stick_durations_s),
-        "slip_s": mean(metrics.slip_durations_s),
-        "gamma": float(metrics.gamma),
-        "peak_speed_rad_s": mean(metrics.peak_speeds_rad_s),
-        "min_speed_rad_s": float(metrics.speed_min),
-    }
-
-
 #: Statistics shown but left out of ``mean_abs_relative_error``: the lowest speed is about zero
 #: in stick, so its relative error means nothing.
 UNSCORED = ("min_speed_rad_s",)
 #: The torque statistics of :mod:`drillid.data.cycles` the dynamic level adds to the durations.
 TORQUE_STATISTICS = ("torque_stick_onset_Nm", "torque_slip_top_Nm")
-
-
-def _measured_torques(frame: pd.DataFrame, omega: float, threshold: float) -> dict[str, float]:
-    """The record's torque statistics per complete cycle (NaN without the torque column or
-    with fewer than two complete cycles)."""
-    from drillid.data.cycles import CycleTargets
-
-    nan = dict.fromkeys(TORQUE_STATISTICS, math.nan)
-    try:
-        targets = CycleTargets.from_record(frame, omega, threshold_rad_s=threshold,
-                                           source="record")
-    except DataError as error:
-        logger.info("no measured torque statistics: %s", error)
-        return nan
-    return {name: (targets.statistics[name].value if name in targets.statistics else math.nan)
-            for name in TORQUE_STATISTICS}
-
-
-def _simulated_torques(time: np.ndarray, speed: np.ndarray, torque: np.ndarray, omega: float,
-                       threshold: float) -> dict[str, float]:
-    """The same torque statistics of the (noiseless) simulated trace, interpolated crossings."""
-    from drillid.data.cycles import trace_statistics
-
-    statistics = trace_statistics(time, speed, torque, omega, threshold)
-    return {name: float(statistics[name]) for name in TORQUE_STATISTICS}
 
 
 def string_level_statistics(frame: pd.DataFrame, sim_time: np.ndarray, sim_speed: np.ndarray,
@@ -349,25 +309,17 @@ def string_level_statistics(frame: pd.DataFrame, sim_time: np.ndarray, sim_speed
         ``mean_abs_relative_error``, ``n_scored_statistics`` and ``stick_threshold_rad_s``, as
         described by :func:`drillid.diagnose.compare.dynamic_comparison`.
     """
-    from drillid.simulate.metrics import analyse
+    from drillid.data.cycles import SPEED_STATISTICS, record_cycle_statistics, trace_statistics
 
-    time = frame["time_s"].to_numpy(dtype=float)
-    speed = frame["bit_speed_rad_s"].to_numpy(dtype=float)
-    # The measured speed carries sensor noise around zero in stick: the stick threshold is the
-    # record's own (five noise levels), for both series so they are judged alike.
-    threshold = max(float(stick_threshold(speed)), 0.05)
-    measured_metrics = analyse(time - time[0], speed, omega, steady_from=0.0,
-                               stick_threshold=threshold)
-    simulated_metrics = analyse(sim_time, sim_speed, omega, steady_from=0.0,
-                                stick_threshold=threshold)
-    measured = _cycle_statistics(measured_metrics) | _measured_torques(frame, omega, threshold)
-    simulated = _cycle_statistics(simulated_metrics) | _simulated_torques(
-        sim_time, sim_speed, sim_torque, omega, threshold)
-    if not simulated_metrics.sticks and math.isfinite(simulated["period_s"]):
-        # A model whose bit never sticks has a stick of 0 s and slips for the whole cycle (the
-        # convention of drillid.data.cycles.trace_statistics): a -100 % error where the record
-        # sticks, not a statistic left out of the mean.
-        simulated["stick_s"], simulated["slip_s"] = 0.0, simulated["period_s"]
+    # One definition of a record's cycles (drillid.data.cycles.record_cycles), the one
+    # calibrate --level cycles fits; the simulation's are the same statistics of a noiseless
+    # trace, with the record's stick threshold so both are judged alike.
+    measured_all = record_cycle_statistics(frame, omega)
+    threshold = float(measured_all["stick_threshold_rad_s"])
+    simulated_all = trace_statistics(sim_time, sim_speed, sim_torque, omega, threshold)
+    order = ("period_s", "stick_s", "slip_s", "gamma", *SPEED_STATISTICS, *TORQUE_STATISTICS)
+    measured = {key: float(measured_all[key]) for key in order}
+    simulated = {key: float(simulated_all[key]) for key in order}
     errors = {}
     for key in measured:
         if math.isfinite(measured[key]) and math.isfinite(simulated[key]) and measured[key]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -21,7 +22,7 @@ from drillid.errors import ConfigError, DataError, FitError
 logger = logging.getLogger(__name__)
 
 __all__ = ["calibrate_cycles", "calibrate_file", "count_cycles", "cycle_statistics", "cycle_table",
-           "json_summary",
+           "eta_samples", "json_summary",
            "parameter_table", "psd_band_limit", "psd_metadata"]
 
 
@@ -50,6 +51,45 @@ def cycle_statistics(cycles: Any) -> dict[str, float]:
         f"mean_{column}": float(cycles[column].mean())
         for column in ("period_s", "slip_s", "stick_s", "peak_speed_rad_s")
     }
+
+
+#: eta is read only where the law's torque is certain to within this fraction of the
+#: residual's spread, given the noise of the speed it is evaluated at (:func:`eta_samples`).
+ETA_LAW_NOISE = 0.25
+
+
+def eta_samples(fit: Any) -> np.ndarray:
+    """The fitted samples eta is read from: those where the law's torque, evaluated at the
+    smoothed speed, is not made uncertain by the speed's noise.
+
+    Near zero speed the law is steep (``dT/dw`` of thousands of N m per rad/s where the speed
+    term rises), and the speed noise left after the smoothing (``sigma_w`` through the
+    Savitzky-Golay smoothing kernel) moves the predicted torque by ``|dT/dw| sigma_w``. Where
+    that exceeds :data:`ETA_LAW_NOISE` of the residual's robust spread, the residual there is
+    the law's error more than eta, and read as eta it flattens the PSD's tail; those samples are
+    left out of the spectrum (bridged, like stick). Measured on an unsmoothed independent twin
+    (300 s, 120 N m, 0.1 rad/s): 2.4 % of the samples, the slope -1.6 with them and -3.0 without.
+    """
+    from scipy.signal import savgol_coeffs
+
+    prepared = fit.data_
+    used = np.asarray(prepared.used, dtype=bool)
+    noise = float(fit.smoothing_.speed_noise_rad_s)
+    if not (math.isfinite(noise) and noise > 0) or used.sum() < 10:
+        return used
+    window = fit.smoothing_.window_samples
+    gain = (float(np.sqrt(np.sum(savgol_coeffs(window, 3) ** 2))) if window else 1.0)
+    step = 1e-3
+    speed, acceleration = prepared.speed, prepared.acceleration
+    low = np.maximum(speed - step, 0.5 * np.abs(speed) + 1e-9)
+    channels = prepared.channels
+    slope = ((fit.law_.evaluate(speed + step, acceleration, fit.params_, prepared.time, channels)
+              - fit.law_.evaluate(low, acceleration, fit.params_, prepared.time, channels))
+             / (speed + step - low))
+    residual = (prepared.torque - fit.predict())[used]
+    spread = 1.4826 * float(np.median(np.abs(residual - np.median(residual))))
+    certain = np.abs(slope) * noise * gain <= ETA_LAW_NOISE * spread
+    return used & certain
 
 
 def psd_band_limit(lowpass_hz: float | None) -> float | None:
@@ -84,6 +124,7 @@ def calibrate_file(
     psd: bool = True,
     min_cycles: int = 3,
     smoothing: str | float | None = "auto",
+    fit_options: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Load a record, fit the law and the PSD of eta; return the pieces.
 
@@ -105,6 +146,9 @@ def calibrate_file(
     window, resample_hz, lowpass_hz, smoothing
         Data preparation: time window [s], uniform resampling [Hz], zero-phase low-pass [Hz],
         speed smoothing (``"auto"``, None or a window in seconds).
+    fit_options
+        Further :class:`~drillid.identify.lawfit.LawFit` settings (``margin_s``,
+        ``mask_turning_points``, ...), for studies of what each preprocessing step does.
     target, uncertainty, fixed, starts
         Passed to :class:`~drillid.identify.lawfit.LawFit`.
     psd
@@ -132,7 +176,7 @@ def calibrate_file(
     from drillid import __version__
     from drillid.data import load_measurements
     from drillid.identify.lawfit import LawFit
-    from drillid.identify.psdfit import PSDFit
+    from drillid.identify.psdfit import PSDFit, nyquist_fraction_for
     from drillid.model.effects import load_effect_file
     from drillid.model.law import BitRockLaw
     from drillid.model.params_io import ModelParameters
@@ -170,7 +214,8 @@ def calibrate_file(
     else:
         cycle_summary.update(cycle_statistics(cycles))
     fit = LawFit(structure, fixed=fixed, starts=starts, target=target, uncertainty=uncertainty,
-                 lowpass_hz=lowpass_hz, smoothing=smoothing).fit(measurements)
+                 lowpass_hz=lowpass_hz, smoothing=smoothing,
+                 **dict(fit_options or {})).fit(measurements)
     psd_fit, psd_error = None, None
     if psd:
         # eta is defined only where the law sets the torque (slip); PSDFit bridges stick gaps
@@ -181,8 +226,10 @@ def calibrate_file(
         torque_law = fit.predict()
         usable_torque = bool(np.all(np.isfinite(torque_law[used])) and np.all(torque_law[used]))
         try:
-            psd_fit = PSDFit(f_max=psd_band_limit(lowpass_hz)).fit_series(
-                fit.eta(), measurements.sample_rate_hz, valid=used,
+            fraction = nyquist_fraction_for(fit.data_.torque[used])
+            psd_fit = PSDFit(f_max=psd_band_limit(lowpass_hz),
+                             nyquist_fraction=fraction).fit_series(
+                fit.eta(), measurements.sample_rate_hz, valid=eta_samples(fit),
                 torque_law=torque_law if usable_torque else None,
             )
         except (DataError, FitError) as error:
@@ -385,7 +432,6 @@ def calibrate_cycles(
     DataError
         When the record has too few complete cycles (the message says what to do).
     """
-    import pandas as pd
 
     from drillid import __version__
     from drillid.data.cycles import CycleTargets
@@ -415,17 +461,14 @@ def calibrate_cycles(
                     "record was drilled at with --omega (rad/s)"
                 )
             omega = float(np.nanmean(frame["top_speed_rad_s"].to_numpy(dtype=float)))
-        # The cycles and the torque curve of the record as the law fit prepared it (its
-        # smoothed speed and its stick threshold), so both terms see the same samples.
-        prepared_frame = pd.DataFrame({"time_s": prepared.time,
-                                       "bit_speed_rad_s": prepared.speed,
-                                       "torque_on_bit_Nm": prepared.torque})
+        # The torque curve of the record as the law fit prepared it (its smoothed speed and
+        # its stick threshold); the cycle statistics are the record's own, by the one
+        # definition drillid compare shows too (drillid.data.cycles.record_cycles).
         phases = segment_phases(prepared.speed, prepared.threshold_rad_s, time=prepared.time)
         cycles = segment_cycles(prepared.time, prepared.speed, phases)
         if targets is None:
-            cycle_targets = CycleTargets.from_record(
-                prepared_frame, omega, threshold_rad_s=prepared.threshold_rad_s,
-                source=str(Path(data)))
+            cycle_targets = CycleTargets.from_record(_record_frame(law_result["measurements"]),
+                                                     omega, source=str(Path(data)))
         curve = TorqueCurve.from_law_fit(fit, cycles)
         law, values = fit.law_, dict(fit.params_)
         psd = law_result["parameters"].psd
@@ -497,6 +540,21 @@ def calibrate_cycles(
         summary["law"] = json_summary(law_result)
     return {"cycle_fit": cycle_fit, "parameters": parameters, "law_result": law_result,
             "targets": cycle_targets, "summary": summary}
+
+
+def _record_frame(measurements: Any) -> Any:
+    """The record's time, bit speed and torque as loaded, masked samples bridged (the input of
+    its cycle statistics)."""
+    import pandas as pd
+
+    from drillid.data import fill_gaps
+
+    frame = measurements.frame
+    return pd.DataFrame({
+        "time_s": frame["time_s"].to_numpy(dtype=float),
+        **{name: fill_gaps(frame[name].to_numpy(dtype=float), measurements.valid_for(name))
+           for name in ("bit_speed_rad_s", "torque_on_bit_Nm")},
+    })
 
 
 def _require_cycles(data: Path, law_options: dict[str, Any]) -> None:

@@ -47,6 +47,7 @@ import logging
 import math
 import time as timer
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
@@ -77,10 +78,28 @@ from drillid.model.law import LAWS, BitRockLaw
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["LawFit"]
+__all__ = ["LawFit", "no_hysteresis"]
 
 TIME, SPEED, TORQUE = "time_s", "bit_speed_rad_s", "torque_on_bit_Nm"
 ACCELERATION = "bit_acceleration_rad_s2"
+
+
+def no_hysteresis(values: Mapping[str, float], std_errors: Mapping[str, float],
+                  on_bounds: Mapping[str, str] | None = None) -> str:
+    """A sentence when the fit's hysteresis amplitude ``beta1`` is compatible with zero (within
+    two standard errors, or on its lower bound), else ``""``: the record shows no loop the law
+    can tell from the noise, and the law without it (``--law base``) is the model to fit."""
+    if "beta1" not in values:
+        return ""
+    beta1 = float(values["beta1"])
+    error = float(std_errors.get("beta1", math.nan))
+    on_zero = (on_bounds or {}).get("beta1") == "lower"
+    if not (on_zero or (math.isfinite(error) and beta1 <= 2.0 * error)):
+        return ""
+    spread = f" +/- {error:.2g}" if math.isfinite(error) else ""
+    return (f"beta1 = {beta1:.3g}{spread} is compatible with zero: the record shows no "
+            "hysteresis the law can tell from the noise, so beta1 and beta2 are undetermined; "
+            "fit the law without it (--law base)")
 
 
 class LawFit:
@@ -131,6 +150,11 @@ class LawFit:
         Speed smoothing and acceleration estimate: ``"auto"`` (default: chosen from the record
         by :func:`drillid.identify.preprocessing.select_smoothing`), a Savitzky-Golay window in
         seconds, or None (speed as given, acceleration over ``acceleration_window_s``).
+    mask_turning_points
+        Leave out the turning points of the bit speed where the record does not resolve the
+        hysteresis switch (:func:`drillid.identify.preprocessing.turning_point_mask`): there the
+        torque crosses between the branches while the acceleration is below what the record
+        can tell from zero, and it is set by the string, as in stick.
 
     Attributes
     ----------
@@ -198,6 +222,7 @@ class LawFit:
         ipopt_options: Mapping[str, Any] | None = None,
         hessian: Literal["gauss_newton", "exact"] = "gauss_newton",
         smoothing: str | float | None = "auto",
+        mask_turning_points: bool = True,
     ) -> None:
         self.law = law
         self.effects = effects
@@ -221,6 +246,7 @@ class LawFit:
         self.ipopt_options = ipopt_options
         self.hessian = hessian
         self.smoothing = smoothing
+        self.mask_turning_points = mask_turning_points
 
     # ------------------------------------------------------------------ settings
     def _law(self) -> BitRockLaw:
@@ -396,6 +422,7 @@ class LawFit:
             data, law, fixed, self.smoothing, lowpass_hz=self.lowpass_hz,
             acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
             stick_threshold_rad_s=self.stick_threshold_rad_s, mask=mask, raw=first_look,
+            mask_turning_points=self.mask_turning_points,
         )
         self.smoothing_ = smoothing
         self.law_ = law
@@ -490,6 +517,15 @@ class LawFit:
                 candidates = [r for r in [polished, *retries] if r["success"]]
                 if candidates:
                     polished = min(candidates, key=lambda r: r["objective"])
+                if not candidates or polished["objective"] > start_objective * (1 + 1e-6):
+                    # Every polish ended above the screened optimum (measured on a smoothed
+                    # full-stick twin of the independent generator: 5 times higher, the speed
+                    # term switched off): a fit never ends worse than its start, so the screened
+                    # optimum, converged on every screen-th sample, is the answer.
+                    polished = {"status": "Solve_Succeeded", "objective": start_objective,
+                                "iterations": 0, "success": True,
+                                "z": np.clip(chosen["z"], problem.lower, problem.upper),
+                                "kept_screened_optimum": True}
             polished.update(start=chosen["start"], values=chosen["values"], stage="full",
                             final=finals(polished["z"]))
             records.append(polished)
@@ -534,7 +570,20 @@ class LawFit:
         self.n_grid_ = int(arrays["n_grid"])
         self.jacobian_ = jacobian
 
-        covariance = self._covariance(problem, arrays, jacobian, residual, z_hat)
+        # A parameter the model does not depend on at any fitted sample (beta2 once the turning
+        # points are out: the switch is a step on every sample kept, its column of the Jacobian
+        # is zero, and Ipopt's barrier leaves it in the middle of its range) is held where it is
+        # for the uncertainty: it has no standard error, and a zero column would make the
+        # curvature singular.
+        norms = np.linalg.norm(jacobian_z, axis=0)
+        self.held_flat_ = [name for k, name in enumerate(problem.fit_names)
+                           if norms[k] <= 1e-9 * max(float(np.max(norms)), 1e-300)]
+        kept = [k for k, name in enumerate(problem.fit_names) if name not in self.held_flat_]
+        covariance = self._covariance(problem, arrays, jacobian[:, kept], residual, z_hat)
+        if len(kept) < len(problem.fit_names):
+            full = np.zeros((len(problem.fit_names),) * 2)
+            full[np.ix_(kept, kept)] = np.asarray(covariance.covariance, dtype=float)
+            covariance = replace(covariance, covariance=full)
         self.uncertainty_ = covariance
         fit_covariance = np.asarray(covariance.covariance, dtype=float)
         gradient = problem.parameter_jacobian(z_hat)
@@ -552,11 +601,12 @@ class LawFit:
         errors = np.sqrt(np.clip(np.diag(paper_covariance), 0.0, None))
         self.std_errors_ = {name: math.nan for name in names}
         for j, name in enumerate(labels):
-            self.std_errors_[name] = float(errors[j])
+            self.std_errors_[name] = (math.nan if name in self.held_flat_
+                                      else float(errors[j]))
         self.combinations_ = determined_combinations(paper_covariance, labels, params)
         self.on_bounds_ = on_bound_report(params, labels, law, bounds)
-        self.warnings_ = list(data_warnings) + self._identifiability(jacobian_z, bounds,
-                                                                     covariance)
+        self.warnings_ = list(data_warnings) + self._identifiability(jacobian_z[:, kept],
+                                                                     bounds, covariance, kept)
         for warning in self.warnings_:
             logger.warning("law fit: %s", warning)
         self.wall_seconds_ = timer.perf_counter() - started
@@ -615,10 +665,29 @@ class LawFit:
                                     n_replicates=self.n_bootstrap, block=self.bandwidth,
                                     scores=scores, seed=self.seed, progress=self.progress)
 
-    def _identifiability(self, jacobian_z: np.ndarray, bounds, covariance) -> list[str]:
-        """Warnings in the fit coordinates (well conditioned), combinations named in words."""
+    def _flat_warning(self, name: str) -> str:
+        """Why ``name`` is held: the fit does not depend on it at any sample it keeps."""
+        value = self.params_[name]
+        if name != "beta2":
+            return (f"{name} = {value:.6g} changes the fit at no sample it keeps: it is held "
+                    "there, with no standard error")
+        used = self.data_.used
+        smallest = float(np.min(np.abs(self.data_.acceleration[used]))) if used.any() else 0.0
+        # tanh(beta2 |a|) >= 0.999 on every kept sample from beta2 = atanh(0.999) / min |a| up.
+        floor = f"about {math.atanh(0.999) / smallest:.3g}" if smallest > 0 else "any value"
+        return (f"beta2 = {value:.6g} changes the fit at no sample it keeps: the switch is "
+                "sharper than the record resolves (its turning points are left out, see the "
+                f"preprocessing), and any beta2 from {floor} up fits as well; the torque curve "
+                "does not depend on it")
+
+    def _identifiability(self, jacobian_z: np.ndarray, bounds, covariance,
+                         kept: Sequence[int] | None = None) -> list[str]:
+        """Warnings in the fit coordinates (well conditioned), combinations named in words;
+        ``kept`` the fit coordinates ``jacobian_z`` has (those not held at a bound)."""
         warnings: list[str] = []
-        names = self.fit_names_
+        kept = list(range(len(self.fit_names_))) if kept is None else list(kept)
+        names = [self.fit_names_[k] for k in kept]
+        free = [self.free_[k] for k in kept]
         if self.ipopt_status_ != "Solve_Succeeded":
             warnings.append(f"Ipopt stopped with {self.ipopt_status_}, not a full convergence")
         # Curvature in normalised fit coordinates (each relative to its typical magnitude).
@@ -639,20 +708,28 @@ class LawFit:
             )
         for combination in self.combinations_:
             warnings.append(combination["text"])
-        correlation = correlation_from_covariance(covariance.covariance)
+        correlation = correlation_from_covariance(
+            np.asarray(covariance.covariance, dtype=float)[np.ix_(kept, kept)])
         named = {name for c in self.combinations_ for name in c["parameters"]}
         for i in range(len(names)):
             for j in range(i + 1, len(names)):
                 if abs(correlation[i, j]) > CORRELATION_LIMIT and not (
-                        {self.free_[i], self.free_[j]} <= named):
+                        {free[i], free[j]} <= named):
                     warnings.append(
                         f"{names[i]} and {names[j]} are correlated at {correlation[i, j]:+.4f}: "
                         "the data cannot tell them apart; fix one or use richer data"
                     )
+        for name in self.held_flat_:
+            warnings.append(self._flat_warning(name))
         for name, side in self.on_bounds_.items():
+            if name in self.held_flat_:
+                continue
             lower, upper = bounds[name]
             warnings.append(f"{name} = {self.params_[name]:.6g} sits on its {side} bound "
                             f"[{lower:g}, {upper:g}]; its standard error is not meaningful")
+        hysteresis = no_hysteresis(self.params_, self.std_errors_, self.on_bounds_)
+        if hysteresis:
+            warnings.append(hysteresis)
         if covariance.n_effective < 10 * len(names):
             warnings.append(
                 f"only about {covariance.n_effective:.0f} effectively independent samples for "

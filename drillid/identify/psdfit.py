@@ -84,7 +84,7 @@ from drillid.model.psd import PaperPSD
 
 logger = logging.getLogger(__name__)
 
-__all__ = ["PSDFit"]
+__all__ = ["PSDFit", "nyquist_fraction_for"]
 
 #: Names of the fitted parameters of the eta model (f0 follows from continuity).
 FITTED = ("A0", "a", "b")
@@ -117,6 +117,27 @@ CONFIDENCE_LEVEL = 0.95
 
 #: Fewest frequency bins in the fitted band.
 _MIN_BINS = 10
+#: Default band edge, as a fraction of the Nyquist frequency, for a record whose torque noise
+#: is white from sample to sample (not smoothed before it was written,
+#: :func:`drillid.data.preprocess.sample_whiteness`): its floor is flat up to the Nyquist
+#: frequency, and the band reaches where it dominates eta (:func:`nyquist_fraction_for`).
+UNSMOOTHED_NYQUIST_FRACTION = 0.4
+
+
+def nyquist_fraction_for(torque: ArrayLike) -> float:
+    """The default band edge (a fraction of Nyquist) for a record with this torque channel:
+    :data:`UNSMOOTHED_NYQUIST_FRACTION` when its noise is white from sample to sample, else the
+    0.1 of a record smoothed before it was written (module notes, "Band").
+
+    Measured on unsmoothed records of the independent generator (tests/twins; 300 s, 120 N m):
+    up to 0.1 Nyquist (2.5 Hz at 50 Hz) the floor and eta's tail are not told apart and the fit
+    without a floor wins (slope -1.6, floor 0); up to 5 Hz the floor is flat over an octave.
+    """
+    from drillid.data.prepared import WHITE_SAMPLES
+    from drillid.data.preprocess import sample_whiteness
+
+    whiteness = sample_whiteness(np.asarray(torque, dtype=float))
+    return UNSMOOTHED_NYQUIST_FRACTION if whiteness >= WHITE_SAMPLES else 0.1
 
 
 @functools.lru_cache(maxsize=16)

@@ -49,7 +49,9 @@ def starting_values(law: BitRockLaw, prepared: PreparedData,
     """Starting values of a law fit: defaults, effect guesses, ``base``, then ``fixed``.
 
     Without ``base`` two parameters are guessed from the data: ``beta2 = 3 / median |a|`` (so
-    the switch ``tanh(beta2 a)`` acts over the record's accelerations) and ``b0`` by
+    the switch ``tanh(beta2 a)`` acts over the record's accelerations), or, when the record's
+    turning points are left out (the switch is sharper than the record resolves),
+    ``beta2 = atanh(0.999) / min |a|`` (saturated on every sample kept); and ``b0`` by
     :func:`least_squares_b0`. ``base`` (e.g. a fitted parent model) replaces the defaults and
     nothing is re-guessed. Effects supply their own guesses (:meth:`Effect.guess`).
     """
@@ -59,9 +61,17 @@ def starting_values(law: BitRockLaw, prepared: PreparedData,
         for name, value in effect.guess(prepared.frame[used]).items():
             values[effect.parameter_prefix() + name] = float(value)
     if base is None and "beta2" in values:
-        typical = float(np.median(np.abs(prepared.acceleration[used])))
-        if typical > 0:
-            parameter = law.parameters["beta2"]
+        magnitude = np.abs(prepared.acceleration[used])
+        typical = float(np.median(magnitude))
+        parameter = law.parameters["beta2"]
+        if prepared.reasons.get("turning_point", 0) and float(np.min(magnitude)) > 0:
+            # The turning points are left out (drillid.identify.preprocessing): the record says
+            # the switch is sharper than it resolves, so it starts saturated on every sample
+            # kept; a start that spreads it over the accelerations lies in the basin of a soft
+            # switch, which fits the kept samples nearly as well and the curve worse.
+            values["beta2"] = float(np.clip(math.atanh(0.999) / float(np.min(magnitude)),
+                                            parameter.lower, parameter.upper))
+        elif typical > 0:
             values["beta2"] = float(np.clip(3.0 / typical, parameter.lower, parameter.upper))
     if base is not None:
         values.update({k: float(v) for k, v in base.items() if k in values})

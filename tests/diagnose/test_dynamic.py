@@ -54,12 +54,15 @@ def test_the_measured_drive_reproduces_a_top_drive_record(driven, simulator) -> 
     # The generator's wander is 5 % of Omega: the effect moves the slow speed far above the
     # inertness floor.
     assert score["details"]["slow_speed_change_rms_rad_s"] > 10 * INERT_FRACTION * 12.6
-    # The string level, reported beside the tests: the true drive brings the simulated cycles
-    # (period, gamma, peak speed; this law does not stick) to the record's (measured on this
-    # seed: 3.4 % -> 0.6 % mean error).
+    # The string level, reported beside the tests: the record's cycles are means over its
+    # cycles (drillid.data.cycles.record_cycles, the one definition calibrate --level cycles
+    # fits too), and the slow 5 % wander of the set speed averages out of them: the true law
+    # reproduces the record's mean cycle (period, gamma, peak speed, torques; this law does
+    # not stick) within 1 % with either drive. The drive shows in the slow speed, above.
     cycles = score["details"]["cycle_statistics"]
     assert cycles["n_scored_statistics"] >= 3
-    assert cycles["mean_abs_relative_error_with"] < 0.5 * cycles["mean_abs_relative_error_without"]
+    assert cycles["mean_abs_relative_error_with"] < 0.01
+    assert cycles["mean_abs_relative_error_without"] < 0.01
 
 
 def test_a_constant_drive_is_inert_and_never_a_discovery(constant, simulator) -> None:

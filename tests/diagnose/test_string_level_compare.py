@@ -159,3 +159,21 @@ def test_demo_string_level_before_and_after(sticking, tmp_path: Path, capsys) ->
     assert level["after"]["model"] == sticking.law.label
     assert (level["after"]["mean_abs_relative_error"]
             < level["before"]["mean_abs_relative_error"])
+
+
+def test_compare_and_the_cycle_calibration_read_one_set_of_cycle_statistics(
+        sticking, true_result, tmp_path: Path) -> None:
+    """``drillid compare`` (its string level's measured column) and ``drillid calibrate --level
+    cycles`` (its targets) measure a record's cycles with one definition
+    (:func:`drillid.data.cycles.record_cycles`): the same numbers for the same record."""
+    from drillid.data import load_measurements
+    from drillid.identify.calibration import _record_frame
+
+    data, _ = synth.write_record(tmp_path / "record.csv", record=sticking)
+    record = load_measurements(data, nan_policy="mask", min_cycles=0)
+    compared = dynamic_comparison(record, sticking.law, sticking.values, STRING)
+    targets = CycleTargets.from_record(_record_frame(record), compared["omega_rad_s"])
+    for name, statistic in targets.statistics.items():
+        assert compared["measured"][name] == pytest.approx(statistic.value, rel=1e-12), name
+    assert compared["stick_threshold_rad_s"] == pytest.approx(targets.threshold_rad_s)
+    assert {"period_s", "stick_s", "gamma"} <= set(targets.statistics)

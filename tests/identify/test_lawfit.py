@@ -48,9 +48,14 @@ def test_twin_recovers_the_law_from_a_start_that_is_not_the_answer(realistic_fit
     for name, relative in tolerance.items():
         assert fit.params_[name] == pytest.approx(TRUTH[name], rel=relative), name
     # beta2 is NOT recovered from 50 Hz smoothed data: the switch tanh(beta2 a) lasts about
-    # one sample at the speed peaks, shorter than the smoothing window, so the fit sees a
-    # softer switch (errors in variables). Documented in docs/calibration.md.
-    assert 1.0 < fit.params_["beta2"] < TRUTH["beta2"]
+    # one sample at the speed peaks, shorter than the smoothing window. Fitted at the turning
+    # points, the switch would follow the acceleration estimate's errors and come out softer;
+    # they are left out (drillid.identify.preprocessing), and the fit says only that it is
+    # sharp: beta2 on its upper bound, held there, with no standard error.
+    assert fit.params_["beta2"] >= TRUTH["beta2"]
+    assert fit.smoothing_.turning_points.n_masked > 0
+    assert "beta2" in fit.held_flat_ and np.isnan(fit.std_errors_["beta2"])
+    assert any("sharper than the record resolves" in w for w in fit.warnings_)
     # The torque curve is right on both branches (the default smoothing's goal: 1 %).
     assert law_curve_error(TRUTH, fit.params_) < 0.01
     # The torque prediction is right where it matters.
