@@ -340,6 +340,11 @@ def find_stuck(
     return lengths[run] >= int(np.ceil(min_duration_s * sample_rate_hz))
 
 
+#: Smallest roughness, as a share of the channel's standard deviation, that can make a stretch
+#: erratic (:func:`find_erratic`).
+MIN_ROUGHNESS_SHARE = 0.01
+
+
 def find_erratic(
     values: np.ndarray,
     sample_rate_hz: float,
@@ -358,6 +363,13 @@ def find_erratic(
     as the UFRJ top-speed channel oscillating between +5 and -20 rad/s at about 40 Hz while the
     bit is stuck. Isolated spikes make only short rough stretches and are left to
     :func:`find_spikes`.
+
+    A stretch also has to be rough on the channel's own scale (its roughness at least
+    :data:`MIN_ROUGHNESS_SHARE` of the channel's standard deviation): a record low-passed before
+    it was written has almost no roughness left, and against that median the curvature of every
+    smoothed stick-slip transition looks "rough" (28 % of a 2-Hz low-passed full-stick twin's
+    torque was masked, every stick's neighbourhood, with roughness below 0.05 N m on a
+    1.5 kN m channel).
     """
     finite = np.isfinite(values)
     smooth_window = _odd_window(smooth_s, sample_rate_hz, 5)
@@ -370,7 +382,8 @@ def find_erratic(
     typical = float(np.median(roughness))
     # A noiseless signal has zero typical roughness; compare against float round-off instead.
     typical = max(typical, 1e-12 * float(np.max(np.abs(filled))) + np.finfo(float).tiny)
-    rough = roughness > factor * typical
+    scale = MIN_ROUGHNESS_SHARE * float(np.std(filled))
+    rough = roughness > max(factor * typical, scale)
     return _long_runs(rough, int(np.ceil(min_duration_s * sample_rate_hz))) & finite
 
 

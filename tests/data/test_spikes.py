@@ -176,3 +176,18 @@ def test_slow_staircase_is_not_stuck():
     # The run starts where the frozen value first appeared, a few samples before the freeze.
     assert 9_990 <= stuck[0] <= 10_000
     assert stuck.size == stuck[-1] - stuck[0] + 1
+
+
+@pytest.mark.parametrize("smoothing", ["lowpass", "moving_average", "none"])
+def test_smoothed_stick_slip_records_of_an_independent_generator_are_not_erratic(smoothing):
+    """A record smoothed before it was written keeps almost no roughness, so against its median
+    the curvature of every smoothed stick-slip transition looked "erratic": 28 % of a 2-Hz
+    low-passed full-stick record's torque was masked, every stick's neighbourhood. The record
+    comes from tests/twins (no code shared with drillid); no channel may be flagged erratic."""
+    from drillid.data.checks import find_erratic
+    from tests.twins import TwinSpec, make_record
+
+    frame, _ = make_record(TwinSpec(regime="full_stick", smoothing=smoothing, duration_s=300.0,
+                                    seed=2))
+    for column in ("torque_on_bit_Nm", "bit_speed_rad_s"):
+        assert not find_erratic(frame[column].to_numpy(), 50.0).any(), column
