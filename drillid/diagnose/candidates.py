@@ -184,6 +184,16 @@ class Diagnosis:
         Speed smoothing and acceleration estimate: ``"auto"`` (chosen from the record with the
         starting law, :func:`drillid.identify.preprocessing.select_smoothing`), a window in
         seconds, or None (speed as given).
+    mask_turning_points
+        Leave the speed's turning points out of the judged samples, as the calibration does
+        (:func:`drillid.identify.preprocessing.turning_point_mask`). Off by default: the
+        calibration leaves them out so that the hysteresis switch and eta's PSD are not fitted
+        to the acceleration estimate's errors, but effects live there too (stiction at the
+        speed's minima, a lag of a channel where the speed turns), and every candidate is
+        compared with a baseline fitted on the same samples. Measured on drillid synth records
+        at 5 times the paper's eta (``tests/diagnose/test_hidden_effects.py``): with the turning
+        points left out, hidden stiction removes 1.4 % of the cross-validated MSE and a 0.15-s
+        sensor lag 1.1 % (verdict none); judged there, 5.9 % and 4.3 % (the verdicts).
 
     Attributes
     ----------
@@ -219,7 +229,8 @@ class Diagnosis:
                  lowpass_hz: float | None = None, acceleration_window_s: float = 0.1,
                  margin_s: float | None = None, stick_threshold_rad_s: float | None = None,
                  fit_rate_hz: float | None = FIT_RATE_HZ, string: Any | None = None,
-                 progress: bool = False, smoothing: str | float | None = "auto") -> None:
+                 progress: bool = False, smoothing: str | float | None = "auto",
+                 mask_turning_points: bool = False) -> None:
         self.law = law
         self.values = values
         self.effects = effects
@@ -234,6 +245,7 @@ class Diagnosis:
         self.string = string
         self.progress = progress
         self.smoothing = smoothing
+        self.mask_turning_points = mask_turning_points
 
     # ------------------------------------------------------------------ settings
     def _start_law(self) -> BitRockLaw:
@@ -267,7 +279,8 @@ class Diagnosis:
         prepared, self.smoothing_ = prepare_smoothed(
             data, law, selection_fixed, smoothing, lowpass_hz=self.lowpass_hz,
             acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
-            stick_threshold_rad_s=self.stick_threshold_rad_s, raw=first)
+            stick_threshold_rad_s=self.stick_threshold_rad_s, raw=first,
+            mask_turning_points=self.mask_turning_points)
         if self.fit_rate_hz is not None:
             if not (math.isfinite(self.fit_rate_hz) and self.fit_rate_hz > 0):
                 raise ConfigError(f"fit_rate_hz must be positive or None, got {self.fit_rate_hz}")

@@ -78,26 +78,20 @@ def test_the_default_calibration_meets_the_targets_on_a_record_it_did_not_make(c
                         f"docs/identification.md; {summary}")
 
 
-def _slope(fit: LawFit, rate: float) -> float:
-    used = fit.data_.used
-    return PSDFit().fit_series(fit.eta(), rate, valid=used, torque_law=fit.predict()).params_["a"]
-
-
 @pytest.mark.slow
 def test_leaving_out_the_turning_points_is_what_frees_eta_from_the_laws_error() -> None:
-    """The paper's law on an unsmoothed 600-s record: with the turning points fitted, the law's
-    switch follows the acceleration estimate's errors and the PSD fit reads them as eta (slope
-    far from -3.13); left out, the slope is within 0.3 and the curve within 1 %."""
-    frame, truth = make_record(TwinSpec(regime="paper", seed=7))
-    frame = frame[["time_s", "bit_speed_rad_s", "torque_on_bit_Nm"]]
-    with_points = LawFit(mask_turning_points=False).fit(frame)
-    without = LawFit().fit(frame)
-    assert without.smoothing_.turning_points.n_masked > 0
-    assert abs(_slope(without, 50.0) - (-3.13)) <= SLOPE_TARGET
-    assert abs(_slope(with_points, 50.0) - (-3.13)) > SLOPE_TARGET
-    speeds = slip_speeds(truth)
-    assert curve_error(dict(truth.law), dict(without.params_), speeds)[0] <= 0.01
-    assert curve_error(dict(truth.law), dict(with_points.params_), speeds)[0] > 0.01
+    """The paper's law on the matrix's unsmoothed base record (docs/identification.md, "What
+    each step removes"): with the turning points fitted, the law's switch follows the
+    acceleration estimate's errors and the PSD fit reads them as eta (the slope far from
+    -3.13, the floor pushed to zero); left out, the slope is within 0.3 and the curve within
+    1 %. The default calibration, each way, as the page measures it."""
+    base = next(cell for cell in compact_cells() if cell.name == "paper: base")
+    with_step = run_cell(base)
+    without = run_cell(base, fit_options={"mask_turning_points": False})
+    assert abs(with_step["slope_error"]) <= SLOPE_TARGET, with_step["slope"]
+    assert abs(without["slope_error"]) > SLOPE_TARGET, without["slope"]
+    assert with_step["curve_ok"] and not without["curve_ok"], (with_step["curve_error"],
+                                                               without["curve_error"])
 
 
 @pytest.mark.slow
