@@ -185,7 +185,8 @@ def miss_reason(spec: TwinSpec, target: str) -> str | None:
             "curve": "a 2-Hz low-pass smears every stick over tenths of a second: the low-speed "
             "end of the curve, seen only next to the sticks, is not in the samples",
             "slope": "the law's error next to the smeared sticks is read as eta",
-            "floor": "the floor lies above the 2-Hz cut-off, where the record holds none",
+            "floor": "the white floor is rolled off above the 2-Hz cut-off; what is left there is "
+            "the law's error next to the smeared sticks, read as floor (too high)",
         }[target]
     if target == "floor" and spec.smoothing == "moving_average":
         return ("a 0.1-s moving average rolls the white floor off below the frequency where it "
