@@ -8,6 +8,7 @@ nav:
   - Theory: theory.md
   - Calibration: calibration.md
   - Calibration of the lab record: calibration-lab.md
+  - Identification on records drillid did not make: identification.md
   - Effect library: effects.md
   - Model discrepancy: diagnosis.md
   - Diagnosis of the lab record: diagnosis-lab.md
