@@ -191,9 +191,11 @@ class Diagnosis:
         to the acceleration estimate's errors, but effects live there too (stiction at the
         speed's minima, a lag of a channel where the speed turns), and every candidate is
         compared with a baseline fitted on the same samples. Measured on drillid synth records
-        at 5 times the paper's eta (``tests/diagnose/test_hidden_effects.py``): with the turning
-        points left out, hidden stiction removes 1.4 % of the cross-validated MSE and a 0.15-s
-        sensor lag 1.1 % (verdict none); judged there, 5.9 % and 4.3 % (the verdicts).
+        at 5 times the paper's eta (``python -m tests.diagnose.probes stiction`` and
+        ``... sensor_lag``, the records of ``tests/diagnose/test_hidden_effects.py``): with the
+        turning points left out, hidden stiction removes 1.4 % of the cross-validated MSE (2 of
+        5 folds) and a 0.15-s sensor lag 3.6 % (3 of 5; the rule needs 4), verdict none; judged
+        there, 5.9 % and 4.3 % (4 of 5 folds each), the verdicts.
 
     Attributes
     ----------
