@@ -18,5 +18,6 @@ CASES: dict[str, str] = {
 }
 #: Cases run only when named (``--cases STUDY``): minutes of work, not part of the default set.
 ON_REQUEST: dict[str, str] = {
+    "IDENTIFY": "drillid.bench.identify:run",
     "STUDY": "drillid.bench.study:run",
 }

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import functools
 import os
-import tomllib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -26,7 +25,7 @@ import click
 from click.core import ParameterSource
 
 from drillid.errors import ConfigError, DrillidError
-from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
+from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, find_checkout, resource_path
 from drillid.serialize import write_json
 
 __all__ = [
@@ -204,27 +203,6 @@ def _checked(kind: Callable[[Path | None, str], Path | None]) -> Callable:
 
 
 # --------------------------------------------------------------------------- the checkout
-def _is_drillid_project(folder: Path) -> bool:
-    try:
-        project = tomllib.loads((folder / "pyproject.toml").read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return False
-    return project.get("project", {}).get("name") == "drillid"
-
-
-def find_checkout(start: Path | None = None) -> Path | None:
-    """The drillid source checkout holding ``start`` (default: the working folder), or None.
-
-    A checkout is a folder whose ``pyproject.toml`` names the project ``drillid``; ``start``
-    itself and each of its ancestors are tried, nearest first.
-    """
-    folder = Path(start if start is not None else Path.cwd()).absolute()
-    for candidate in (folder, *folder.parents):
-        if (candidate / "pyproject.toml").is_file() and _is_drillid_project(candidate):
-            return candidate
-    return None
-
-
 def page_default(value: Path | None, option: str, relative: str | Path) -> Path:
     """``value``, else ``relative`` inside the checkout holding the working folder.
 

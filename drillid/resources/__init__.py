@@ -7,13 +7,14 @@ command runs on its defaults from any folder. A test asserts that both copies ar
 
 from __future__ import annotations
 
+import tomllib
 from importlib.resources import files
 from pathlib import Path
 
 from drillid.errors import ConfigError
 
 __all__ = ["FIELD_RECORD", "FIELD_STRING", "PAPER_FIELD_CYCLES", "PAPER_PARAMETERS",
-           "PAPER_RECONSTRUCTED", "SHIPPED", "resource_path"]
+           "PAPER_RECONSTRUCTED", "SHIPPED", "find_checkout", "resource_path"]
 
 #: The paper's field string (Table 1), as ``calibration/field_string.toml``.
 FIELD_STRING = "field_string.toml"
@@ -48,3 +49,24 @@ def resource_path(name: str) -> Path:
                           f"({entry}); reinstall drillid")
     # setuptools installs package data as plain files, so the resource has a real path.
     return Path(str(entry))
+
+
+def _is_drillid_project(folder: Path) -> bool:
+    try:
+        project = tomllib.loads((folder / "pyproject.toml").read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return False
+    return project.get("project", {}).get("name") == "drillid"
+
+
+def find_checkout(start: Path | None = None) -> Path | None:
+    """The drillid source checkout holding ``start`` (default: the working folder), or None.
+
+    A checkout is a folder whose ``pyproject.toml`` names the project ``drillid``; ``start``
+    itself and each of its ancestors are tried, nearest first.
+    """
+    folder = Path(start if start is not None else Path.cwd()).absolute()
+    for candidate in (folder, *folder.parents):
+        if (candidate / "pyproject.toml").is_file() and _is_drillid_project(candidate):
+            return candidate
+    return None

@@ -78,6 +78,7 @@ def test_outside_a_checkout_nothing_is_found_although_drillid_is_imported_from_o
     (["control-report", "--quick", "--workers", "1"], "--out"),
     (["calibrate-lab-report"], "--report"),
     (["diagnose-lab-report", "--quick"], "--report"),
+    (["identification-report", "--quick"], "--report"),
 ])
 def test_page_writers_outside_a_checkout_need_their_output(arguments: list[str], option: str,
                                                            outside: Path) -> None:
