@@ -40,7 +40,8 @@ from drillid.data.preprocess import (
 )
 from drillid.errors import DataError
 
-__all__ = ["PreparedData", "default_margin", "prepare_data", "slip_mask", "with_smoothing"]
+__all__ = ["PreparedData", "default_margin", "prepare_data", "slip_mask", "with_smoothing",
+           "written_unsmoothed"]
 
 TIME, SPEED, TORQUE = "time_s", "bit_speed_rad_s", "torque_on_bit_Nm"
 ACCELERATION = "bit_acceleration_rad_s2"
@@ -65,6 +66,14 @@ MIN_STICK_MARGIN_S = 0.05
 #: is 1.7 % off the truth with the 0.15-s margin, 0.5 % with two samples.
 WHITE_SAMPLES = 0.85
 UNSMOOTHED_MARGIN_SAMPLES = 2
+
+
+def written_unsmoothed(torque: np.ndarray) -> bool:
+    """Whether a record was not smoothed before it was written: its torque noise is white from
+    sample to sample (:func:`~drillid.data.preprocess.sample_whiteness` at least
+    :data:`WHITE_SAMPLES`). The stick margin (:func:`default_margin`) and the PSD band
+    (:func:`drillid.identify.psdfit.nyquist_fraction_for`) both follow it."""
+    return bool(sample_whiteness(torque) >= WHITE_SAMPLES)
 
 
 def slip_mask(
@@ -132,7 +141,7 @@ def default_margin(speed: np.ndarray, sample_rate_hz: float,
     samples. The rule below is for records smoothed before they were written (or without a
     torque to tell).
     """
-    if torque is not None and sample_whiteness(torque) >= WHITE_SAMPLES:
+    if torque is not None and written_unsmoothed(torque):
         return UNSMOOTHED_MARGIN_SAMPLES / sample_rate_hz
     phases = segment_phases(speed, stick_threshold_rad_s, sample_rate_hz=sample_rate_hz)
     table = phases.table

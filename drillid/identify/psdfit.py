@@ -122,22 +122,26 @@ _MIN_BINS = 10
 #: :func:`drillid.data.preprocess.sample_whiteness`): its floor is flat up to the Nyquist
 #: frequency, and the band reaches where it dominates eta (:func:`nyquist_fraction_for`).
 UNSMOOTHED_NYQUIST_FRACTION = 0.4
+#: Default band edge, as a fraction of the Nyquist frequency, for a record smoothed before it
+#: was written (module notes, "Band").
+SMOOTHED_NYQUIST_FRACTION = 0.1
 
 
 def nyquist_fraction_for(torque: ArrayLike) -> float:
     """The default band edge (a fraction of Nyquist) for a record with this torque channel:
-    :data:`UNSMOOTHED_NYQUIST_FRACTION` when its noise is white from sample to sample, else the
-    0.1 of a record smoothed before it was written (module notes, "Band").
+    :data:`UNSMOOTHED_NYQUIST_FRACTION` when its noise is white from sample to sample
+    (:func:`drillid.data.prepared.written_unsmoothed`), else
+    :data:`SMOOTHED_NYQUIST_FRACTION` (module notes, "Band").
 
     Measured on unsmoothed records of the independent generator (tests/twins; 300 s, 120 N m):
     up to 0.1 Nyquist (2.5 Hz at 50 Hz) the floor and eta's tail are not told apart and the fit
     without a floor wins (slope -1.6, floor 0); up to 5 Hz the floor is flat over an octave.
     """
-    from drillid.data.prepared import WHITE_SAMPLES
-    from drillid.data.preprocess import sample_whiteness
+    from drillid.data.prepared import written_unsmoothed
 
-    whiteness = sample_whiteness(np.asarray(torque, dtype=float))
-    return UNSMOOTHED_NYQUIST_FRACTION if whiteness >= WHITE_SAMPLES else 0.1
+    if written_unsmoothed(np.asarray(torque, dtype=float)):
+        return UNSMOOTHED_NYQUIST_FRACTION
+    return SMOOTHED_NYQUIST_FRACTION
 
 
 @functools.lru_cache(maxsize=16)
@@ -292,7 +296,7 @@ class PSDFit:
         f_min: float | None = None,
         *,
         noise: bool = True,
-        nyquist_fraction: float = 0.1,
+        nyquist_fraction: float = SMOOTHED_NYQUIST_FRACTION,
         initial: Mapping[str, float] | None = None,
         sharpness: Sequence[float] = (3.0, 10.0, 30.0, 100.0, 1000.0),
         bias_correction: bool = True,
