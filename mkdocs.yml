@@ -12,6 +12,7 @@ nav:
   - Effect library: effects.md
   - Model discrepancy: diagnosis.md
   - Diagnosis of the lab record: diagnosis-lab.md
+  - Open-world discovery: discovery.md
   - Stochastic model and sweep: stochastic.md
   - Robust minimum speed: design.md
   - Top-drive models: top_drive.md

@@ -1,8 +1,9 @@
 """Benchmarks run by ``drillid bench``: one module per case, registered in :data:`CASES`.
 
 A case is a function ``run(quick: bool) -> dict`` returning JSON-ready results that include a
-``"rows"`` list of ``{"metric", "value", "unit", "target", "ok"}`` for the table. Ratios are
-computed between numbers measured in the same run.
+``"rows"`` list of ``{"metric", "value", "unit", "target", "ok"}`` for the table (``ok`` None
+for a row without a target: the table says "-", not "met"). Ratios are computed between
+numbers measured in the same run.
 """
 
 #: case name -> "module:function"
@@ -18,6 +19,7 @@ CASES: dict[str, str] = {
 }
 #: Cases run only when named (``--cases STUDY``): minutes of work, not part of the default set.
 ON_REQUEST: dict[str, str] = {
+    "DISCOVER": "drillid.bench.discover:run",
     "IDENTIFY": "drillid.bench.identify:run",
     "STUDY": "drillid.bench.study:run",
 }

@@ -54,6 +54,11 @@ def bench(cases: str, json_path: Path | None, out: Path | None, quick: bool) -> 
         click.echo(f"wrote {out}")
 
 
+def _met(ok: bool | None, no: str) -> str:
+    """A row's "met" cell: yes, ``no``, or "-" for a row without a target (``ok`` None)."""
+    return "-" if ok is None else "yes" if ok else no
+
+
 def format_table(name: str, rows: list[dict]) -> str:
     """One case's rows as a fixed-width text table."""
     width = max(len(r["metric"]) for r in rows)
@@ -62,7 +67,7 @@ def format_table(name: str, rows: list[dict]) -> str:
         value = row["value"]
         text = f"{value:12.4g}" if isinstance(value, int | float) else f"{value!s:>12}"
         lines.append(f"  {row['metric']:<{width}}  {text}  {row['unit']:<5}  "
-                     f"{row['target']!s:<11}  {'yes' if row['ok'] else 'NO'}")
+                     f"{row['target']!s:<11}  {_met(row['ok'], 'NO')}")
     return "\n".join(lines)
 
 
@@ -86,8 +91,7 @@ def format_markdown(results: dict, names: list[str]) -> str:
         for row in result["rows"]:
             value = row["value"]
             text = f"{value:.4g}" if isinstance(value, int | float) else str(value)
-            cells = [row["metric"], text, row["unit"], row["target"],
-                     "yes" if row["ok"] else "no"]
+            cells = [row["metric"], text, row["unit"], row["target"], _met(row["ok"], "no")]
             lines.append("| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |")
         lines.append("")
     return "\n".join(lines)

@@ -19,6 +19,7 @@ import click
 from drillid.cli.common import (
     DEFAULT_STRING,
     check_output_file,
+    effect_file_option,
     json_option,
     params_option,
     record_options,
@@ -49,7 +50,8 @@ def echo_law_errors(label: str, metrics: dict[str, Any], prefix: str = "") -> No
                    f"{metrics['cv_rmse_Nm']:.4g} N m ({metrics['cv_n_folds']} blocks)")
 
 
-def where_it_fails(comparison: Any, psd: Any, label: str) -> tuple[Any, list[str]]:
+def where_it_fails(comparison: Any, psd: Any, label: str,
+                   metadata: dict[str, Any] | None = None) -> tuple[Any, list[str]]:
     """Residual maps of a comparison and the sentences saying where the model fails (printed).
 
     Parameters
@@ -61,18 +63,44 @@ def where_it_fails(comparison: Any, psd: Any, label: str) -> tuple[Any, list[str
         residual larger than the noise.
     label
         The model's name, printed in the heading.
+    metadata
+        The parameter file's ``[source]`` metadata: its ``torque_noise_Nm`` (a calibration's)
+        is the residual budget's white noise.
 
     Returns
     -------
     tuple
-        (the residual maps, the sentences).
+        (the residual maps, with the residual budget under ``"budget"``, the sentences).
     """
     from drillid.diagnose.residuals import residual_maps, summarize
 
     maps = residual_maps(comparison, psd)
-    sentences = summarize(maps)
+    maps["budget"] = comparison_budget(comparison, psd, metadata or {})
+    sentences = summarize(maps, maps["budget"])
     echo_where_it_fails(label, sentences)
     return maps, sentences
+
+
+def comparison_budget(comparison: Any, psd: Any, metadata: dict[str, Any]) -> Any:
+    """The residual budget of a comparison against the parameter file's noise model (its PSD
+    and torque noise; either fitted to the residual when the file lacks it). None when no noise
+    model can be made (a record too short for a spectrum)."""
+    import numpy as np
+
+    from drillid.diagnose.discovery import NoiseModel, budget_of
+    from drillid.errors import DrillidError
+
+    prepared = comparison.prepared
+    model = comparison.predictions["torque_model_Nm"].to_numpy()
+    residual = np.where(prepared.used, prepared.torque - model, np.nan)
+    try:
+        noise = NoiseModel.from_parameters(psd, metadata, residual, model, prepared.used,
+                                           prepared.sample_rate_hz)
+        return budget_of(prepared, comparison.predictions, comparison.law, comparison.values,
+                         noise)
+    except DrillidError as error:
+        click.echo(f"residual budget skipped: {error}")
+        return None
 
 
 def echo_where_it_fails(label: str, sentences: list[str]) -> None:
@@ -175,6 +203,7 @@ def _metrics(comparison: Any) -> dict[str, Any]:
 @click.option("--after", "after_params", type=click.Path(dir_okay=False, path_type=Path),
               default=None, help="A second parameter file to show before/after.")
 @record_options(resample=False)
+@effect_file_option()
 @string_option(default=None, help="String file for the dynamic level (default: the field "
                                    "string; use --no-dynamic for a record of another rig).")
 @click.option("--dynamic/--no-dynamic", default=True, show_default=True,
@@ -190,11 +219,16 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
             window: tuple[float, float] | None, lowpass_hz: float | None,
             string_path: Path | None, dynamic: bool, predictions_path: Path | None,
             report_dir: Path | None, json_path: Path | None,
-            smoothing: str | float | None = "auto") -> None:
+            smoothing: str | float | None = "auto",
+            effect_files: tuple[Path, ...] = ()) -> None:
     """Compare a calibrated model with DATA at the law and dynamic levels."""
     from drillid.cli.diagnose import load_record
     from drillid.diagnose.compare import compare_law, dynamic_comparison
+    from drillid.model.effects import load_effect_file
     from drillid.model.params_io import ModelParameters
+
+    for path in effect_files:
+        load_effect_file(path)
 
     parameters = ModelParameters.read(params)
     label = parameters.law.label
@@ -203,9 +237,11 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
                              smoothing=smoothing)
     metrics = _metrics(comparison)
     echo_law_errors(label, metrics)
-    maps, sentences = where_it_fails(comparison, parameters.psd, label)
+    maps, sentences = where_it_fails(comparison, parameters.psd, label, parameters.metadata)
     payload: dict[str, Any] = {"model": label, "law_level": metrics,
                                "where_it_fails": sentences}
+    if maps["budget"] is not None:
+        payload["budget"] = maps["budget"].to_dict()
     after = None
     if after_params is not None:
         second = ModelParameters.read(after_params)

@@ -24,6 +24,7 @@ COMMANDS: dict[str, str] = {
     "demo": "drillid.cli.demo:demo",
     "diagnose": "drillid.cli.diagnose:diagnose",
     "diagnose-lab-report": "drillid.cli.diagnose:diagnose_lab_report",
+    "discovery-report": "drillid.cli.diagnose:discovery_report",
     "identification-report": "drillid.cli.calibrate:identification_report",
     "design-report": "drillid.cli.robust_speed:design_report",
     "robust-design": "drillid.cli.robust_speed:robust_design",

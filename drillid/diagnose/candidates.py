@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from drillid.channels import derivable
 from drillid.data.load import Measurements
 from drillid.data.prepared import PreparedData, prepare_data
 from drillid.diagnose.crossval import (
@@ -64,6 +65,7 @@ logger = logging.getLogger(__name__)
 
 __all__ = ["Diagnosis", "applicable_effects"]
 
+SPEED = "bit_speed_rad_s"
 #: |corr(depth, time)| above which depth and time are the same coordinate.
 SAME_COORDINATE = 0.999
 #: Default rate the usable samples are thinned to before fitting [Hz].
@@ -113,7 +115,8 @@ def applicable_effects(law: BitRockLaw, data: Measurements | pd.DataFrame,
         if name in law.effect_names:
             skipped[name] = "already in the model"
             continue
-        missing = [c for c in effect.requires if c not in frame.columns]
+        missing = [c for c in effect.requires
+                   if c not in frame.columns and not derivable(c, frame.columns)]
         if missing:
             if explicit:
                 raise DataError(
@@ -215,6 +218,10 @@ class Diagnosis:
     folds_ : list of Fold
     gap_s_ : float
     data_ : PreparedData
+        The record as every fit saw it (``used``: the samples fitted, thinned to
+        ``fit_rate_hz``).
+    judged_ : ndarray of bool
+        Every judged sample before the thinning (the residual budget's spectra need them).
     scores_ : dict
         ``CVScore`` by model (``"baseline"`` and each effect; a dynamic-level effect leaves the
         law, hence its score, as the baseline's).
@@ -283,6 +290,9 @@ class Diagnosis:
             acceleration_window_s=self.acceleration_window_s, margin_s=self.margin_s,
             stick_threshold_rad_s=self.stick_threshold_rad_s, raw=first,
             mask_turning_points=self.mask_turning_points)
+        # Every judged sample, before the fits' thinning: spectra (the residual budget) need
+        # the record's own rate.
+        self.judged_ = prepared.used.copy()
         if self.fit_rate_hz is not None:
             if not (math.isfinite(self.fit_rate_hz) and self.fit_rate_hz > 0):
                 raise ConfigError(f"fit_rate_hz must be positive or None, got {self.fit_rate_hz}")
@@ -379,6 +389,7 @@ class Diagnosis:
             "converged": base_score.converged,
             "fold_rmse_Nm": base_score.fold_rmse_Nm.tolist(),
             "parameters": dict(base_values),
+            "notes": self._baseline_notes(problem, base_score),
         }
         iterator: Sequence[str] | Any = offered
         if self.progress:
@@ -392,14 +403,79 @@ class Diagnosis:
                                                           data))
             else:
                 candidates.append(self._candidate(name, law, base_values, base_score))
-        candidates.sort(key=lambda c: (not (c["significant"] and c["identifiable"]),
-                                       -c["improvement"]))
         self.candidates_ = candidates
-        winners = [c for c in candidates if c["significant"] and c["identifiable"]]
-        self.verdict_ = winners[0]["effect"] if winners else None
+        self.verdict_ = self._verdict()
         logger.info("diagnose %s: baseline CV RMSE %.4g N m; verdict %s", law.label,
                     base_score.cv_rmse_Nm, self.verdict_)
         return self
+
+    @staticmethod
+    def _baseline_notes(problem: WeightedLawProblem, score: CVScore) -> list[str]:
+        """What the starting model's fit says about its own parameters: a hysteresis
+        compatible with zero (its spread over the folds, the delete-a-block jackknife)."""
+        from drillid.identify.lawfit import no_hysteresis
+
+        if "beta1" not in problem.free_names:
+            return []
+        spread = {"beta1": score.jackknife_std("beta1")}
+        bounds = on_bound_report(score.full.values, ["beta1"], problem.law, problem.core.bounds)
+        text = no_hysteresis(score.full.values, spread, bounds)
+        return [text.replace("+/-", "+/- (jackknife over the folds)")] if text else []
+
+    def _verdict(self) -> str | None:
+        """Sort the candidates (significant and identifiable first, then by improvement) and
+        name the verdict.
+
+        A discovered effect (``Effect.discovered``: a form found in this record's residual)
+        is the verdict only when its cross-validated mean-square error is below the best
+        significant library effect's by more than the threshold: an effect the library
+        holds, and which explains as much, is named physics, the look-alike is not.
+        """
+        candidates = self.candidates_
+        candidates.sort(key=lambda c: (not (c["significant"] and c["identifiable"]),
+                                       -c["improvement"]))
+        winners = [c for c in candidates if c["significant"] and c["identifiable"]]
+        if not winners:
+            return None
+        best = winners[0]
+        library = [c for c in winners if not get_effect(c["effect"]).discovered]
+        if get_effect(best["effect"]).discovered and library:
+            named = library[0]
+            gain = 1.0 - (best["cv_rmse_Nm"] / named["cv_rmse_Nm"]) ** 2
+            if gain <= self.threshold:
+                note = (f" The library effect {named['effect']} explains as much (the "
+                        f"discovered form removes only {gain:.1%} more of the cross-validated "
+                        f"mean-square error, the rule asks more than {self.threshold:.0%}): "
+                        f"{named['effect']} is the verdict.")
+                if note not in best["explanation"]:
+                    best["explanation"] += note
+                return named["effect"]
+        return best["effect"]
+
+    def add_candidate(self, name: str,
+                      data: Measurements | pd.DataFrame | None = None) -> dict[str, Any]:
+        """Score one more law-level effect on the fitted diagnosis (the same samples, folds
+        and rule), e.g. an effect the discovery has just written; the verdict is updated.
+
+        Channels the effect needs that the prepared record lacks are added: a derived one (the
+        bit's angle) from the prepared speed, a measured one from ``data`` (the record the
+        diagnosis was fitted to).
+        """
+        if not hasattr(self, "candidates_"):
+            raise FitError("this Diagnosis is not fitted yet; call fit(data) first")
+        effect = get_effect(name)
+        if effect.level != "law":
+            raise ConfigError(f"add_candidate scores law-level effects; {name} is "
+                              f"{effect.level}-level")
+        if name in self.law_.effect_names:
+            raise ConfigError(f"{name} is already in the model {self.law_.label}")
+        self._add_channels(effect.requires, data)
+        self.candidates_ = [c for c in self.candidates_ if c["effect"] != name]
+        candidate = self._candidate(name, self.law_, self.baseline_["parameters"],
+                                    self.scores_["baseline"])
+        self.candidates_.append(candidate)
+        self.verdict_ = self._verdict()
+        return candidate
 
     def _candidate(self, name: str, law: BitRockLaw, base_values: Mapping[str, float],
                    base_score: CVScore) -> dict[str, Any]:
@@ -450,6 +526,32 @@ class Diagnosis:
             "summary": effect.summary,
             "explanation": explanation,
         }
+
+    def _add_channels(self, names: Sequence[str],
+                      data: Measurements | pd.DataFrame | None) -> None:
+        """Put the channels ``names`` into the prepared record (module docstring of
+        :meth:`add_candidate`)."""
+        from drillid.channels import derive
+        from drillid.data.checks import fill_gaps
+        from drillid.data.preprocess import lowpass
+
+        prepared = self.data_
+        for channel in names:
+            if channel in prepared.channels:
+                continue
+            if derivable(channel, [SPEED]):
+                prepared.channels[channel] = derive(channel, prepared.time,
+                                                    {SPEED: prepared.speed})
+                continue
+            frame = None if data is None else _columns_of(data)
+            if frame is None or channel not in frame.columns:
+                raise DataError(f"the effect needs the channel {channel}, which the prepared "
+                                "record lacks; pass the record (data=) that has it")
+            valid = data.valid_for(channel) if isinstance(data, Measurements) else None
+            signal = fill_gaps(frame[channel].to_numpy(dtype=float), valid)
+            if self.lowpass_hz is not None:
+                signal = lowpass(signal, prepared.sample_rate_hz, self.lowpass_hz)
+            prepared.channels[channel] = signal
 
     def _dynamic_candidate(self, name: str, law: BitRockLaw, base_values: Mapping[str, float],
                            base_score: CVScore, data: Measurements | pd.DataFrame

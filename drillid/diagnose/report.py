@@ -164,9 +164,17 @@ def diagnosis_markdown(result: dict[str, Any], data: str,
     lines += [""]
     verdict = result["verdict"]
     if verdict is None:
+        budget = result.get("budget")
+        if budget is None:
+            tail = ("the model's remaining error is what eta and the noise explain, or an "
+                    "effect the library lacks.")
+        elif budget["excess"]:
+            tail = (f"but {budget['sentence']}" + ("" if "discovery" in result else
+                    " (run the same command with --discover)") + ".")
+        else:
+            tail = f"and {budget['sentence']}."
         lines += ["**Verdict: none.** No effect of the library is both significant and "
-                  "identifiable on these data; the model's remaining error is what eta and the "
-                  "noise explain, or an effect the library lacks.", ""]
+                  f"identifiable on these data; {tail}", ""]
     else:
         effect = get_effect(verdict)
         winner = next(c for c in result["candidates"] if c["effect"] == verdict)

@@ -151,8 +151,13 @@ def _speed_words(low: float, high: float, top: float) -> str:
     return f"between {low:g} and {high:g} rad/s"
 
 
-def summarize(maps: dict[str, Any], top: int = 4) -> list[str]:
-    """Sentences naming where the model fails most (module docstring), worst first."""
+def summarize(maps: dict[str, Any], budget: Any | None = None, top: int = 4) -> list[str]:
+    """Sentences naming where the model fails most (module docstring), worst first.
+
+    ``budget`` (a :class:`~drillid.diagnose.discovery.budget.ResidualBudget`) decides what is
+    said when no cell stands out: the residual is within its noise only when the budget agrees;
+    otherwise the sentence says where the excess is and what to run.
+    """
     found: list[tuple[float, str]] = []
     speed_branch = maps["speed_branch"]
     if len(speed_branch):
@@ -193,11 +198,19 @@ def summarize(maps: dict[str, Any], top: int = 4) -> list[str]:
                           f"{low.right / 1e3:.0f} kN): the model ignores WOB"))
     found.sort(key=lambda item: -item[0])
     sentences = [text for _, text in found[:top]]
-    if not sentences:
-        sentences = ["no region stands out: the residual is within its own noise everywhere "
-                     f"(no cell beyond {Z_MIN:g} standard errors and {MIN_RELATIVE:.0%})"]
+    cells = (f"no speed, branch, time or WOB cell stands out (none beyond {Z_MIN:g} "
+             f"standard errors and {MIN_RELATIVE:.0%})")
+    if budget is not None and budget.excess:
+        # The cells average over what a residual may depend on; the budget does not.
+        sentences.append(f"{cells if not sentences else 'beyond these cells'}, but "
+                         f"{budget.sentence()}")
+    elif not sentences:
+        sentences = [f"{cells}: the residual is within its own noise everywhere"
+                     + (f" ({budget.sentence()})" if budget is not None else "")]
     psd = maps.get("psd", {})
-    if psd.get("model_variance"):
+    # With a budget, its sentence is the one account of the residual against the noise (the
+    # ratio of variances below ignores the sensor noise and the record's own chance spread).
+    if budget is None and psd.get("model_variance"):
         ratio = psd["residual_variance"] / psd["model_variance"]
         sentences.append(f"the relative residual has {ratio:.2g} times the variance of the "
                          "model's eta" + (" (the law misses structure that eta is not meant to "

@@ -31,6 +31,7 @@ from __future__ import annotations
 import logging
 from os import PathLike
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -112,7 +113,7 @@ def model_torques(diagnosis: Diagnosis) -> tuple[dict[str, np.ndarray], dict[str
 
 
 def diagnosis_figures(diagnosis: Diagnosis, report_dir: str | PathLike[str],
-                      payload: dict | None = None) -> list[tuple[str, str]]:
+                      payload: dict | None = None, prefix: str = "") -> list[tuple[str, str]]:
     """Write the figures of one fitted diagnosis; returns ``(file name, caption)`` pairs.
 
     Parameters
@@ -123,6 +124,8 @@ def diagnosis_figures(diagnosis: Diagnosis, report_dir: str | PathLike[str],
         Folder of the figures (created when missing).
     payload
         ``diagnosis.to_dict()`` when the caller already has it.
+    prefix
+        Put before every file name (the steps of an --auto report share one folder).
     """
     diagnosis = _check_diagnosis(diagnosis)
     folder = _report_folder(report_dir)
@@ -141,14 +144,15 @@ def diagnosis_figures(diagnosis: Diagnosis, report_dir: str | PathLike[str],
             f"folds by more than {cv['threshold']:.0%}; the verdict must also be identifiable")
     figures: list[tuple[str, str]] = []
 
-    path = candidates_figure(payload, folder / FIGURE_FILES["candidates"])
+    path = candidates_figure(payload, folder / (prefix + FIGURE_FILES["candidates"]))
     figures.append((path.name, (
         "Candidates: cross-validated RMSE of the baseline and of every scored candidate (large "
         "marker) with each fold's test RMSE (dots, min-max bar); dashed: the baseline, dotted: "
         f"the pooled threshold; {rule}. Verdict: {verdict or 'none'}.")))
 
     path = torque_speed_figure(prepared.speed[positions], prepared.acceleration[positions],
-                               measured, torques, folder / FIGURE_FILES["torque_speed"],
+                               measured, torques,
+                               folder / (prefix + FIGURE_FILES["torque_speed"]),
                                title=f"torque-speed plane, {positions.size} fitted samples")
     figures.append((path.name, (
         f"Torque-speed plane: measured torque on bit against bit speed at the {positions.size} "
@@ -157,7 +161,8 @@ def diagnosis_figures(diagnosis: Diagnosis, report_dir: str | PathLike[str],
         "fitted to the whole record.")))
 
     residuals = {label: measured - torque for label, torque in torques.items()}
-    path = residual_time_figure(time, residuals, folder / FIGURE_FILES["residual_time"],
+    path = residual_time_figure(time, residuals,
+                                folder / (prefix + FIGURE_FILES["residual_time"]),
                                 blocks=[(f.start_s, f.end_s) for f in diagnosis.folds_],
                                 fold_rmse={k: v.tolist() for k, v in fold_rmse.items()})
     figures.append((path.name, (
@@ -167,7 +172,7 @@ def diagnosis_figures(diagnosis: Diagnosis, report_dir: str | PathLike[str],
         "test blocks, each with its test RMSE. The axes end at 1.3 times the 99.5th percentile "
         "of |residual|, so a few points may be off them.")))
     for name, series in diagnosis.dynamic_series_.items():
-        path = slow_speed_figure(series, folder / f"dynamic_{name}.png",
+        path = slow_speed_figure(series, folder / f"{prefix}dynamic_{name}.png",
                                  blocks=[(f.start_s, f.end_s) for f in diagnosis.folds_],
                                  effect=name, title=f"{name}: slow bit speed, measured and "
                                  "simulated with the calibrated law")
@@ -180,8 +185,22 @@ def diagnosis_figures(diagnosis: Diagnosis, report_dir: str | PathLike[str],
     return figures
 
 
+def _discovery_section(discovery: Any, folder: Path) -> str:
+    """The open-world discovery's section and figures, or "" without one."""
+    if discovery is None:
+        return ""
+    from drillid.reports.discovery import discovery_figures, discovery_markdown
+
+    payload = discovery.to_dict()
+    written = getattr(discovery, "written_effect_", None)
+    if written:
+        payload["written_effect"] = written
+    return discovery_markdown(payload, discovery_figures(discovery, folder))
+
+
 def write_diagnosis_report(diagnosis: Diagnosis, data_label: str,
-                           report_dir: str | PathLike[str]) -> Path:
+                           report_dir: str | PathLike[str], discovery: Any | None = None
+                           ) -> Path:
     """Write the figures and ``diagnosis.md`` of a fitted diagnosis; returns the page's path.
 
     Parameters
@@ -192,20 +211,26 @@ def write_diagnosis_report(diagnosis: Diagnosis, data_label: str,
         How the record is named on the page (and in the command that adds the verdict).
     report_dir
         Folder of the report (created when missing; an existing file there is an error).
+    discovery
+        A fitted :class:`~drillid.diagnose.discovery.Discovery` of the same record: its
+        section and figures are added (:mod:`drillid.reports.discovery`).
     """
     diagnosis = _check_diagnosis(diagnosis)
     folder = _report_folder(report_dir)
     payload = diagnosis.to_dict()
     figures = diagnosis_figures(diagnosis, folder, payload)
     page = folder / PAGE
-    page.write_text(diagnosis_markdown(payload, str(data_label), figures))
+    text = diagnosis_markdown(payload, str(data_label), figures)
+    section = _discovery_section(discovery, folder)
+    page.write_text(text + ("\n" + section if section else ""))
     logger.info("wrote %s", page)
     return page
 
 
 def write_auto_report(auto: AutoDiagnosis, data_label: str,
-                      report_dir: str | PathLike[str]) -> Path:
-    """Write ``diagnosis.md`` of an --auto run: steps, error by version, final-step figures.
+                      report_dir: str | PathLike[str], discovery: Any | None = None) -> Path:
+    """Write ``diagnosis.md`` of an --auto run: steps, error by version, then every step's
+    diagnosis with its figures (each step's files prefixed ``step<k>_``).
 
     Parameters
     ----------
@@ -215,6 +240,9 @@ def write_auto_report(auto: AutoDiagnosis, data_label: str,
         How the record is named on the page.
     report_dir
         Folder of the report (created when missing; an existing file there is an error).
+    discovery
+        A fitted :class:`~drillid.diagnose.discovery.Discovery` of the final model: its section
+        is added at the end.
 
     Returns
     -------
@@ -241,11 +269,15 @@ def write_auto_report(auto: AutoDiagnosis, data_label: str,
              "*Error by model version: cross-validated RMSE of each version with the spread "
              "over folds (min-max bars) and the in-sample RMSE; every version uses the same "
              "blocks and gap, so the errors are comparable.*", ""]
-    final = auto.diagnoses_[-1]
-    final_payload = final.to_dict()
-    figures = diagnosis_figures(final, folder, final_payload)
-    # The final step's page is a section of this one (its title is level 2).
-    lines += [diagnosis_markdown(final_payload, str(data_label), figures, level=2)]
+    for index, step in enumerate(auto.diagnoses_):
+        step_payload = step.to_dict()
+        figures = diagnosis_figures(step, folder, step_payload, prefix=f"step{index}_")
+        # Each step's page is a section of this one (its title is level 2).
+        lines += [f"## Step {index}", "",
+                  diagnosis_markdown(step_payload, str(data_label), figures, level=2)]
+    section = _discovery_section(discovery, folder)
+    if section:
+        lines += [section]
     page = folder / PAGE
     page.write_text("\n".join(lines).rstrip("\n") + "\n")
     logger.info("wrote %s", page)

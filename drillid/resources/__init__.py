@@ -1,4 +1,5 @@
-"""Files shipped inside the package: the paper's string and parameters, the shipped record.
+"""Files shipped inside the package (the paper's string and parameters, the shipped records),
+and the source checkout when there is one.
 
 ``calibration/`` and ``field_data/`` in the repository are the human-readable copies; these are
 what an installed drillid reads (``pip install .`` puts no repository beside it), so every
@@ -13,8 +14,9 @@ from pathlib import Path
 
 from drillid.errors import ConfigError
 
-__all__ = ["FIELD_RECORD", "FIELD_STRING", "PAPER_FIELD_CYCLES", "PAPER_PARAMETERS",
-           "PAPER_RECONSTRUCTED", "SHIPPED", "find_checkout", "resource_path"]
+__all__ = ["FIELD_RECORD", "FIELD_STRING", "OPEN_WORLD_RECORD", "PAPER_FIELD_CYCLES",
+           "PAPER_PARAMETERS", "PAPER_RECONSTRUCTED", "SHIPPED", "find_checkout",
+           "resource_path"]
 
 #: The paper's field string (Table 1), as ``calibration/field_string.toml``.
 FIELD_STRING = "field_string.toml"
@@ -28,6 +30,9 @@ PAPER_FIELD_CYCLES = "paper_field_cycles.toml"
 PAPER_RECONSTRUCTED = "paper_reconstructed.toml"
 #: The shipped synthetic field record's data card (its CSV sits beside it).
 FIELD_RECORD = "synthetic_field_record.toml"
+#: The shipped open-world record's data card: a record of the independent twin generator of the
+#: tests with an effect no library effect holds (docs/discovery.md).
+OPEN_WORLD_RECORD = "open_world_record.toml"
 #: Every shipped file and its human-readable copy in the repository.
 SHIPPED = {
     FIELD_STRING: "calibration/field_string.toml",
@@ -36,6 +41,8 @@ SHIPPED = {
     PAPER_RECONSTRUCTED: "calibration/paper_reconstructed.toml",
     FIELD_RECORD: "field_data/synthetic_field_record.toml",
     "synthetic_field_record.csv": "field_data/synthetic_field_record.csv",
+    OPEN_WORLD_RECORD: "field_data/open_world_record.toml",
+    "open_world_record.csv": "field_data/open_world_record.csv",
 }
 
 

@@ -132,3 +132,13 @@ def test_cycles_case_recovers_the_twin_from_a_start_that_is_not_the_answer() -> 
     assert set(summary["cycles"]["measured"]) == set(summary["cycles"]["model"]) - {"n_cycles"}
     assert set(summary["determined_by"]) == set(summary["free"])
     assert result["simulations"] > 0
+
+
+@pytest.mark.slow
+def test_discover_case_finds_the_hidden_modulation_and_times_it_against_the_reference() -> None:
+    result = run_case("DISCOVER")
+    assert row(result, "first finding")["ok"], result["findings"]
+    ratio = row(result, "ratio to the hand-written reference")
+    assert ratio["value"] == pytest.approx(result["discover_s"] / result["reference_s"])
+    # A row without a target says so: no "met" for it.
+    assert row(result, "--discover wall time")["ok"] is None

@@ -54,6 +54,7 @@ VOCABULARY = {
     "bench": ["--json", "--out"],
     "calibrate-lab-report": ["--report"],
     "diagnose-lab-report": ["--report"],
+    "discovery-report": ["--report"],
     "identification-report": ["--report"],
 }
 #: Spellings the vocabulary replaced; no command offers them any more (hidden aliases aside).

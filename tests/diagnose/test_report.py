@@ -124,13 +124,17 @@ def test_auto_report_has_steps_and_final_figures(frame, tmp_path: Path) -> None:
     auto = AutoDiagnosis("paper", effects=EFFECTS, n_folds=3).fit(frame)
     assert auto.added_ == ["stiction"]
     page = write_auto_report(auto, "synthetic record", tmp_path / "auto")
-    expected = ["error_by_version.png", *FIGURE_FILES.values()]
+    # Every step's diagnosis is on the page with its own figures, not only the last.
+    expected = ["error_by_version.png"] + [f"step{k}_{name}" for k in range(len(auto.steps_))
+                                           for name in FIGURE_FILES.values()]
     assert sorted(_links(page)) == sorted(expected)
     for name in expected:
         _assert_real_png(page.parent / name)
     text = page.read_text()
     assert "| 1 | base+hysteresis+stiction |" in text  # the steps table
     assert "added: stiction" in text
+    assert "## Step 0" in text and "## Step 1" in text
+    assert "Diagnosis of base+hysteresis on" in text  # the first step's section
     assert "Diagnosis of base+hysteresis+stiction" in text  # the final step's section
     # The final section is the last step's own diagnosis, not a refit.
     assert auto.diagnoses_[-1].baseline_["cv_rmse_Nm"] == auto.steps_[-1].cv_rmse_Nm

@@ -40,6 +40,7 @@ from __future__ import annotations
 import importlib.metadata
 import importlib.util
 import logging
+import traceback
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -114,6 +115,11 @@ class Effect:
         a few words (written to a synthetic record's data card).
     clock_parameters
         Local names of parameters that are instants of the record's clock (a reference time).
+    discovered
+        True for an effect written by ``drillid diagnose --discover --write-effect``: a form
+        found in one record's residual. The diagnosis names it the verdict only when it beats
+        every significant library effect by the significance threshold (a look-alike of a
+        library effect loses to the named physics).
     """
 
     name: ClassVar[str] = ""
@@ -128,6 +134,7 @@ class Effect:
     acts_on: ClassVar[Literal["simulation", "measurement"]] = "simulation"
     measurement_summary: ClassVar[str] = ""
     clock_parameters: ClassVar[tuple[str, ...]] = ()
+    discovered: ClassVar[bool] = False
 
     # ------------------------------------------------------------------ names
     @classmethod
@@ -207,6 +214,10 @@ class Effect:
 
 
 EFFECTS: dict[str, type[Effect]] = {}
+#: The file each effect loaded by :func:`load_effect_file` came from, and the file being loaded.
+_SOURCES: dict[str, Path] = {}
+_loading: Path | None = None
+_registered: list[str] = []
 
 
 def register_effect(cls: type[Effect]) -> type[Effect]:
@@ -217,7 +228,12 @@ def register_effect(cls: type[Effect]) -> type[Effect]:
     if not (isinstance(cls, type) and issubclass(cls, Effect)):
         raise ConfigError(f"{cls!r} is not a subclass of drillid.model.effects.Effect")
     if name in EFFECTS and EFFECTS[name] is not cls:
-        raise ConfigError(f"an effect named {name!r} is already registered ({EFFECTS[name]})")
+        # Loading the same file again (an edited effect, a second command in one session)
+        # replaces what it registered before; another source may not take a name.
+        same_file = _loading is not None and _SOURCES.get(name) == _loading
+        if not same_file:
+            raise ConfigError(f"an effect named {name!r} is already registered "
+                              f"({EFFECTS[name]})")
     if cls.level not in ("law", "dynamic"):
         raise ConfigError(f"effect {name!r}: level must be 'law' or 'dynamic'")
     if cls.acts_on not in ("simulation", "measurement"):
@@ -232,6 +248,9 @@ def register_effect(cls: type[Effect]) -> type[Effect]:
                 f"effect {name!r}: {attribute} names {unknown} are not among its parameters"
             )
     EFFECTS[name] = cls
+    if _loading is not None:
+        _SOURCES[name] = _loading
+        _registered.append(name)
     return cls
 
 
@@ -262,24 +281,45 @@ def load_effect_file(path: str | Path) -> list[str]:
     path = Path(path)
     if not path.is_file():
         raise ConfigError(f"effect file not found: {path}")
-    before = set(EFFECTS)
     spec = importlib.util.spec_from_file_location(f"drillid_user_effect_{path.stem}", path)
     if spec is None or spec.loader is None:
         raise ConfigError(f"cannot import effect file {path}")
     module = importlib.util.module_from_spec(spec)
+    global _loading
+    _loading = path.resolve()
+    _registered.clear()
     try:
         spec.loader.exec_module(module)
-    except ConfigError:
-        raise
+    except ConfigError as error:
+        raise ConfigError(f"effect file {path}{_line_of(error, path)}: {error}") from error
     except Exception as error:
-        raise ConfigError(f"effect file {path} failed to import: {error}") from error
-    added = sorted(set(EFFECTS) - before)
+        raise ConfigError(f"effect file {path}{_line_of(error, path)} failed to import: "
+                          f"{type(error).__name__}: {error}") from error
+    finally:
+        _loading = None
+    added = sorted(set(_registered))
     if not added:
         raise ConfigError(
             f"effect file {path} registered no effect; decorate your Effect subclass with "
             "@drillid.model.effects.register_effect"
         )
     return added
+
+
+def _line_of(error: BaseException, path: Path) -> str:
+    """``", line N"`` of the user's file where ``error`` arose (a syntax error's own line, else
+    the innermost frame of the traceback in that file), or ``""``."""
+    if isinstance(error, SyntaxError) and error.lineno is not None:
+        return f", line {error.lineno}"
+    target = str(path.resolve())
+    line = None
+    for frame in traceback.extract_tb(error.__traceback__):
+        try:
+            if str(Path(frame.filename).resolve()) == target:
+                line = frame.lineno
+        except OSError:
+            continue
+    return f", line {line}" if line is not None else ""
 
 
 def get_effect(name: str) -> Effect:
