@@ -1,11 +1,14 @@
-"""Discovered effect ``discovered``: a relative torque modulation 1 time(s) per revolution.
+"""Discovered effect ``discovered``: a relative torque modulation once per revolution.
 
-Found by ``drillid diagnose field_data/open_world_record.toml --law paper --discover --write-effect discovered_revolution.py --json diagnosis.json`` on field_data/open_world_record.toml (2026-12-21, drillid 0.1.0).
+Found by ``drillid diagnose field_data/open_world_record.toml --law paper --discover
+--write-effect discovered_revolution.py --json diagnosis.json`` on
+field_data/open_world_record.toml (2026-12-21, drillid 0.1.0).
 
 What the residual of the model depended on (variance explained out of sample,
 family-wise p-value):
 
-- the torque is modulated 1 time per bit revolution: explains 73.6% of the residual's variance out of sample (p = 0.005)
+- the torque is modulated once per bit revolution: explains 73.6% of the residual's variance out
+  of sample (p = 0.005)
 
 The form (sparse regression of the residual; values with 95 % intervals):
 
@@ -31,12 +34,12 @@ FOUND_BY = 'drillid diagnose --discover on field_data/open_world_record.toml (20
 
 @register_effect
 class Discovered(Effect):
-    """A relative torque modulation 1 time(s) per revolution (found by drillid diagnose --discover)."""
+    """A relative torque modulation once per revolution (found by drillid diagnose --discover)."""
 
     name = 'discovered'
     prefix = 'discovered_'
     discovered = True
-    summary = 'found by drillid diagnose --discover: a relative torque modulation 1 time(s) per revolution'
+    summary = 'found by drillid diagnose --discover: a relative torque modulation once per revolution'
     requires = ('bit_angle_rad',)
     confounded_with = (
         "a form found in one record's residual: the law's own parameters may "
@@ -48,19 +51,19 @@ class Discovered(Effect):
             'order1_sin',
             '1',
             -0.03759095220482085,
-            -0.3759095220482085,
-            0.3759095220482085,
+            -0.5,
+            0.5,
             FOUND_BY,
-            'a relative torque modulation 1 time(s) per revolution (torque_scale)',
+            'a relative torque modulation once per revolution (torque_scale)',
         ),
         parameter(
             'order1_cos',
             '1',
             0.0020787946189699483,
-            -0.020787946189699483,
-            0.020787946189699483,
+            -0.5,
+            0.5,
             FOUND_BY,
-            'a relative torque modulation 1 time(s) per revolution (torque_scale)',
+            'a relative torque modulation once per revolution (torque_scale)',
         ),
     ])
     fixed: ClassVar[tuple[str, ...]] = ()
