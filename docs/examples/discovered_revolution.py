@@ -7,12 +7,12 @@ field_data/open_world_record.toml (2026-12-21, drillid 0.1.0).
 What the residual of the model depended on (variance explained out of sample,
 family-wise p-value):
 
-- the torque is modulated once per bit revolution: explains 73.6% of the residual's variance out
+- the torque is modulated once per bit revolution: explains 49.8% of the residual's variance out
   of sample (p = 0.005)
 
 The form (sparse regression of the residual; values with 95 % intervals):
 
-    T = T_law x (1 + (-0.03759 +/- 0.00059) sin(1 theta) + (0.002079 +/- 0.001) cos(1 theta))
+    T = T_law x (1 + (-0.03368 +/- 0.0015) sin(1 theta) + (0.001965 +/- 0.0011) cos(1 theta))
 
 This is an ordinary drillid effect: edit it freely (the defaults are the values
 found, the bounds 10 times their size). Score it like a library effect:
@@ -50,7 +50,7 @@ class Discovered(Effect):
         parameter(
             'order1_sin',
             '1',
-            -0.03759095220482085,
+            -0.03367884806246493,
             -0.5,
             0.5,
             FOUND_BY,
@@ -59,7 +59,7 @@ class Discovered(Effect):
         parameter(
             'order1_cos',
             '1',
-            0.0020787946189699483,
+            0.0019647802179934195,
             -0.5,
             0.5,
             FOUND_BY,

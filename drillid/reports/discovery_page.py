@@ -46,6 +46,39 @@ def _effect_table(result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def _hidden_lines(card: Path, form: Any, fitted: dict[str, float]) -> list[str]:
+    """'What was hidden': the data card's hidden modulation, and its amplitude against the
+    discovered form's and the calibrated effect's."""
+    import math
+    import tomllib
+
+    how_made = tomllib.loads(Path(card).read_text(encoding="utf-8"))["data"]["how_made"]
+    truth = how_made["hidden_modulation"]["relative_amplitude"]
+    found = dict(zip([term.key for term in form.terms], form.coefficients, strict=True))
+
+    def amplitude(values: dict[str, float], prefix: str = "") -> float:
+        return math.hypot(values.get(prefix + "order1_sin", 0.0),
+                          values.get(prefix + "order1_cos", 0.0))
+
+    discovered = amplitude(found)
+    calibrated = amplitude(fitted, EFFECT_NAME + "_")
+    return [
+        f"The data card's `[data.how_made]`: {how_made['hidden_effect']} (the record starts "
+        f"{how_made['warmup_s']:g} s into the simulation, so its own angle differs by a "
+        "constant: a phase). In the discovered form's terms, a relative modulation "
+        "`c_s sin(theta) + c_c cos(theta)` of amplitude `sqrt(c_s^2 + c_c^2)`:", "",
+        "| | amplitude | against the truth |", "|---|---|---|",
+        f"| hidden | {truth:.4g} | - |",
+        f"| the discovery's form (regression of the diagnosis's residual) | {discovered:.4g} | "
+        f"{discovered / truth - 1:+.1%} |",
+        f"| calibrated with the written effect | {calibrated:.4g} | "
+        f"{calibrated / truth - 1:+.1%} |", "",
+        "The discovery's form is a regression of the residual of a law fitted without the "
+        "term, on samples that include the turning points; the calibration refits the law and "
+        "the term together, without them.",
+    ]
+
+
 def write_discovery_page(docs_dir: str | Path, quick: bool = False) -> Path:
     """Run the open-world loop on the shipped record and write ``discovery.md`` and its
     figures (into ``docs_dir/figures/discovery``); returns the page.
@@ -149,6 +182,12 @@ def write_discovery_page(docs_dir: str | Path, quick: bool = False) -> Path:
         f"**{result['verdict']}**. The module is "
         f"[examples/{effect_file.name}](examples/{effect_file.name}): read it, edit it, load it "
         "with `--effect-file`.", "",
+        f"The diagnosis's baseline ({result['baseline']['cv_rmse_Nm']:.4g} N m) is above "
+        f"the refitted comparison's ({before_metrics['cv_rmse_Nm']:.4g} N m) because it "
+        "also judges the samples where the speed turns, which the calibration and `compare` "
+        "leave out (their acceleration cannot be told from zero; docs/identification.md): "
+        "effects live there too (stiction, a sensor lag), but so does switch error no term "
+        "removes, which is why the improvement above is smaller than after calibrating.", "",
         "## 3. Add it", "",
         f"`drillid calibrate field_data/open_world_record.toml --effect-file "
         f"{effect_file.name} --effects {EFFECT_NAME} --out calibrated.toml`, then `drillid "
@@ -165,11 +204,7 @@ def write_discovery_page(docs_dir: str | Path, quick: bool = False) -> Path:
         "Fitted: " + ", ".join(f"{k} = {v:.4g}" for k, v in fitted.items()) + ".", "",
         f"After adding it: {after_budget.sentence()}.", "",
         "## What was hidden", "",
-        "The data card's `[data.how_made]`: the torque is "
-        "`tob x (1 + 0.04 sin(bit angle + 1.1))`, the bit angle the integrated bit speed from "
-        "the start of the simulation (the record starts 150 s later, so its own angle differs "
-        "by a constant: a phase). In the discovered form's terms, a relative modulation "
-        "`c_s sin(theta) + c_c cos(theta)` of amplitude `sqrt(c_s^2 + c_c^2)` = 0.04.", "",
+        *_hidden_lines(card, found.form_, fitted), "",
     ]
     page = write_text_atomic(docs / "discovery.md", "\n".join(lines))
     logger.info("wrote %s", page)

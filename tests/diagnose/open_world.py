@@ -88,3 +88,75 @@ def hidden_record(name: str, seed: int = 3, duration_s: float = 600.0,
 def null_record(seed: int, duration_s: float = 600.0, **changes: Any) -> tuple[Any, Any]:
     """A record with nothing hidden: the paper's law, eta and the sensor noise."""
     return make_record(TwinSpec(regime="paper", duration_s=duration_s, seed=seed, **changes))
+
+
+# ------------------------------------------------------------------------------ oracles
+# The hidden effects' exact forms as drillid effects (test code, registered by the tests that
+# use them): the model a user would have if they knew what was missing. The error an effect
+# adds to a model that lacks it is the baseline's cross-validated MSE minus this oracle's on
+# the same record. A record without the effect is not that reference when the effect changes
+# the dynamics: the stick-slip cycle itself differs (other turning points, other stick
+# phases), and part of that difference is error no term of the law can remove.
+ORACLE_CITATION = "tests/diagnose/open_world.py: the form the twin hides, its value fitted"
+
+
+def register_oracles() -> dict[str, str]:
+    """Register the oracle effects; hidden name -> oracle effect name (measurement artefacts,
+    which leave the dynamics alone, have none: their reference is the record without them)."""
+    import casadi as ca
+
+    from drillid.model.effects._data import column_of
+    from drillid.model.effects.base import Effect, parameter, register_effect
+    from drillid.parameters import ParameterSet
+
+    @register_effect
+    class OracleRevolution(Effect):
+        name = "oracle_revolution"
+        summary = "the hidden once-per-revolution modulation, exact form"
+        requires = ("bit_angle_rad",)
+        parameters = ParameterSet.of([
+            parameter("sin", "1", 0.0, -0.5, 0.5, ORACLE_CITATION, "sin(theta) amplitude"),
+            parameter("cos", "1", 0.0, -0.5, 0.5, ORACLE_CITATION, "cos(theta) amplitude"),
+        ])
+
+        def torque_scale(self, inputs, p):
+            angle = inputs.channels["bit_angle_rad"]
+            return 1.0 + p["sin"] * ca.sin(angle) + p["cos"] * ca.cos(angle)
+
+    @register_effect
+    class OracleWobSpeed(Effect):
+        name = "oracle_wob_speed"
+        summary = "the hidden torque in WOB times speed, exact form"
+        requires = ("wob_N",)
+        parameters = ParameterSet.of([
+            parameter("coefficient", "N m/(N rad/s)", 0.0, -1e-2, 1e-2, ORACLE_CITATION,
+                      "torque per unit WOB times bit speed"),
+        ])
+
+        def extra_torque(self, inputs, p):
+            return p["coefficient"] * inputs.channels["wob_N"] * ca.fmax(inputs.speed, 0.0)
+
+    @register_effect
+    class OracleDepthStep(Effect):
+        name = "oracle_depth_step"
+        summary = "the hidden torque step at a depth, exact form (the boundary known)"
+        requires = ("depth_m",)
+        parameters = ParameterSet.of([
+            parameter("size", "1", 0.0, -0.5, 0.5, ORACLE_CITATION, "relative step"),
+            parameter("boundary_m", "m", 0.0, -1e5, 1e5, ORACLE_CITATION, "step depth"),
+        ])
+        fixed = ("boundary_m",)
+
+        def guess(self, data=None):
+            values = self.parameters.defaults()
+            if data is not None:
+                values["boundary_m"] = float(np.min(column_of(data, "depth_m", self.name))
+                                             + STEP_AFTER_M)
+            return values
+
+        def torque_scale(self, inputs, p):
+            return 1.0 + p["size"] * ca.if_else(inputs.channels["depth_m"] > p["boundary_m"],
+                                                 1.0, 0.0)
+
+    return {"revolution": "oracle_revolution", "wob_speed": "oracle_wob_speed",
+            "depth_step": "oracle_depth_step"}

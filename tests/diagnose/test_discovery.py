@@ -36,7 +36,7 @@ from drillid.errors import ConfigError
 from drillid.model.effects import get_effect, load_effect_file
 from drillid.model.psd import PaperPSD
 from tests.cli.helpers import assert_clean_error
-from tests.diagnose.open_world import HIDDEN, hidden_record, null_record
+from tests.diagnose.open_world import HIDDEN, hidden_record, null_record, register_oracles
 
 RATE = 10.0
 
@@ -252,10 +252,10 @@ def test_cli_refuses_an_existing_effect_file_before_any_work(tmp_path) -> None:
 
 
 # ---------------------------------------------------------------------------------- twins
-@pytest.fixture(scope="module")
 def null_cv_mse() -> float:
     """The baseline's cross-validated MSE on the hidden records' twin without an effect (the
-    same seed and noise): what the records would give with nothing hidden."""
+    same seed, eta and noise): the reference of a measurement artefact, which leaves the
+    dynamics alone, so that this record is the one its exact correction would give."""
     frame, _ = null_record(seed=3)
     return Diagnosis("paper", effects=[]).fit(frame).baseline_["cv_rmse_Nm"] ** 2
 
@@ -263,8 +263,7 @@ def null_cv_mse() -> float:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(HIDDEN))
 def test_a_hidden_effect_the_library_lacks_is_found_written_and_removed(name, tmp_path,
-                                                                        effect_registry,
-                                                                        null_cv_mse):
+                                                                        effect_registry):
     frame, _, expected = hidden_record(name)
     diagnosis = Diagnosis("paper", effects=[]).fit(frame)
     found = discover_diagnosis(diagnosis, frame)
@@ -276,10 +275,24 @@ def test_a_hidden_effect_the_library_lacks_is_found_written_and_removed(name, tm
     load_effect_file(path)
     candidate = diagnosis.add_candidate(f"found_{name}", frame)
     assert diagnosis.verdict_ == f"found_{name}", candidate["explanation"]
-    # The error the effect adds: the baseline's CV MSE on this record minus that on the same
-    # record without it (same seed and noise). The written term removes at least 60 % of it.
-    added = diagnosis.baseline_["cv_rmse_Nm"] ** 2 - null_cv_mse
-    removed = diagnosis.baseline_["cv_rmse_Nm"] ** 2 - candidate["cv_rmse_Nm"] ** 2
+    # The error the effect adds to a model that lacks it: the baseline's CV MSE minus that of
+    # the model holding the effect's exact form (its value fitted, from zero) on the same
+    # record. An effect on the physics changes the stick-slip cycle too, so the same record
+    # without it is not that reference: on the WOB x speed twin the turning points are 34 % of
+    # the judged samples against 22 % without the term, and their error no term of the law
+    # removes (the exact form removes 31 % of the MSE above the record without the effect;
+    # python tests/diagnose/probe_open_world.py). A measurement artefact leaves the dynamics
+    # alone: its reference is that record.
+    baseline = diagnosis.baseline_["cv_rmse_Nm"] ** 2
+    oracles = register_oracles()
+    if name in oracles:
+        oracle = diagnosis.add_candidate(oracles[name], frame)
+        assert oracle["significant"], oracle["explanation"]
+        reference = oracle["cv_rmse_Nm"] ** 2
+    else:
+        reference = null_cv_mse()
+    added = baseline - reference
+    removed = baseline - candidate["cv_rmse_Nm"] ** 2
     assert added > 0
     assert removed >= 0.6 * added, (removed, added)
 

@@ -67,6 +67,8 @@ def card(csv_name: str) -> str:
                 "string": ("the paper's field string (Table 1), 100 linear elements, 10 modes, "
                            "section 4.1 damping"),
                 "true_values": dict(PAPER_LAW),
+                # The same modulation as numbers, for the page that compares what was found.
+                "hidden_modulation": {"relative_amplitude": AMPLITUDE, "phase_rad": PHASE},
             },
         },
         "columns": {key: {"name": name, "unit": unit} for key, name, unit in (
