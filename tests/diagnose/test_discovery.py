@@ -279,7 +279,7 @@ def test_a_hidden_effect_the_library_lacks_is_found_written_and_removed(name, tm
     # the model holding the effect's exact form (its value fitted, from zero) on the same
     # record. An effect on the physics changes the stick-slip cycle too, so the same record
     # without it is not that reference: on the WOB x speed twin the turning points are 34 % of
-    # the judged samples against 22 % without the term, and their error no term of the law
+    # the judged samples against 25 % without the term, and their error no term of the law
     # removes (the exact form removes 31 % of the MSE above the record without the effect;
     # python tests/diagnose/probe_open_world.py). A measurement artefact leaves the dynamics
     # alone: its reference is that record.
