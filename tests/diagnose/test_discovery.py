@@ -24,7 +24,6 @@ from drillid.diagnose.candidates import Diagnosis
 from drillid.diagnose.crossval import block_folds
 from drillid.diagnose.discovery import (
     DependenceSearch,
-    Discovery,
     NoiseModel,
     discover_diagnosis,
     residual_budget,
@@ -299,18 +298,22 @@ def test_a_hidden_effect_the_library_lacks_is_found_written_and_removed(name, tm
 
 @pytest.mark.slow
 def test_records_with_nothing_hidden_rarely_give_a_finding() -> None:
-    # Twenty records of the paper's law with eta and the sensor noise only, 300 s each: the
-    # search's family-wise level is 5 %, so at most one of them may show a finding.
-    from drillid.identify.lawfit import LawFit
-
-    with_findings = []
+    # Twenty records of the paper's law with eta and the sensor noise only, 300 s each, run
+    # as `drillid diagnose --discover` runs them (the diagnosis's baseline on its judged
+    # samples): the search's family-wise level is 5 %, so at most one of them may show a
+    # finding; the budget's level is 5 % too, so more than two records in excess would be a
+    # false-alarm rate the design excludes.
+    with_findings, in_excess = [], []
     for seed in range(20):
         frame, _ = null_record(seed=100 + seed, duration_s=300.0)
-        fit = LawFit(starts=1).fit(frame)  # the model --discover starts from
-        found = Discovery(seed=seed).fit(fit.data_, frame, fit.law_, fit.params_)
+        diagnosis = Diagnosis("paper", effects=[]).fit(frame)
+        found = discover_diagnosis(diagnosis, frame, seed=seed)
         if found.findings_:
             with_findings.append((seed, [f.to_dict() for f in found.findings_]))
+        if found.budget_.excess:
+            in_excess.append((seed, found.budget_.sentence()))
     assert len(with_findings) <= 1, with_findings
+    assert len(in_excess) <= 2, in_excess
 
 
 @pytest.mark.slow
