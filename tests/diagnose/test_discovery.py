@@ -334,7 +334,8 @@ def test_a_library_effect_wins_over_its_discovered_look_alike(tmp_path, effect_r
 
 @pytest.mark.slow
 def test_the_open_world_loop_runs_through_the_commands(tmp_path, effect_registry) -> None:
-    frame, _, _ = hidden_record("revolution")
+    # 300 s: the commands and their files are under test here; the numbers are the twins'.
+    frame, _, _ = hidden_record("revolution", duration_s=300.0)
     data = tmp_path / "record.csv"
     frame.to_csv(data, index=False)
     effect = tmp_path / "found.py"
@@ -368,3 +369,21 @@ def test_the_open_world_loop_runs_through_the_commands(tmp_path, effect_registry
                                  str(effect), "--omega", "12.6", "--duration", "30"])
     assert result.exit_code == 0, result.output
     assert "gamma" in result.output
+
+
+@pytest.mark.slow
+def test_the_discovery_page_finds_the_shipped_records_modulation(tmp_path,
+                                                                  effect_registry) -> None:
+    result = CliRunner().invoke(cli, ["discovery-report", "--quick", "--report", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    page = (tmp_path / "discovery.md").read_text()
+    assert "verdict: **discovered**" in page
+    assert "| **bit_angle_rad** | order 1 |" in page
+    for figure in ("discovery_finding_1.png", "discovery_budget.png", "discovery_search.png"):
+        assert (tmp_path / "figures" / "discovery" / figure).stat().st_size > 5000
+    # The calibrated amplitude against the data card's 0.04, within 10 % on the first 300 s
+    # (the full record's page: 0.0395).
+    row = next(line for line in page.splitlines()
+               if line.startswith("| calibrated with the written effect |"))
+    assert float(row.split("|")[2]) == pytest.approx(0.04, rel=0.1)
+    assert (tmp_path / "examples" / "discovered_revolution.py").exists()
