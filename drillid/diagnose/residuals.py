@@ -204,6 +204,11 @@ def summarize(maps: dict[str, Any], budget: Any | None = None, top: int = 4) -> 
         # The cells average over what a residual may depend on; the budget does not.
         sentences.append(f"{cells if not sentences else 'beyond these cells'}, but "
                          f"{budget.sentence()}")
+    elif budget is not None and budget.overstated:
+        # The noise model cannot vouch for the residual: "within its own noise" would be a
+        # conclusion drawn from it.
+        sentences.append(f"{cells if not sentences else 'beyond these cells'}; but "
+                         f"{budget.sentence()}")
     elif not sentences:
         sentences = [f"{cells}: the residual is within its own noise everywhere"
                      + (f" ({budget.sentence()})" if budget is not None else "")]

@@ -149,6 +149,20 @@ def test_the_budget_flags_a_band_the_noise_model_lacks_and_not_the_noise_itself(
     assert sum(b.excess for b in quiet) <= 2
     covered = sum(b.interval[0] <= 0.0 <= b.interval[1] for b in quiet)
     assert covered >= 17  # the 95 % interval holds the true unexplained fraction, zero
+    assert sum(b.overstated for b in quiet) <= 2
+    assert all("explains the residual" in b.sentence() for b in quiet
+               if not (b.excess or b.overstated))
+    # A noise model with twice the record's eta and sensor noise (a poor fit) overstates the
+    # noise: the budget says so instead of "explains the residual".
+    doubled = NoiseModel(PaperPSD(scale=2.0), 120.0, "twice the eta and the sensor noise")
+    quiet_record = noise.surrogates(model, rate, 1, seed=1000)[0]
+    variables = _variables(quiet_record, time, np.zeros(n))
+    variables.full_model, variables.full_used, variables.sample_rate_hz = model, used, rate
+    variables.full_residual = quiet_record
+    overstated = residual_budget(variables, doubled, n_surrogates=99, seed=1)
+    assert overstated.overstated and not overstated.excess
+    assert "overstates the noise" in overstated.sentence()
+    assert overstated.to_dict()["overstated"] is True
     loud = budget(noise.surrogates(model, rate, 1, seed=1000)[0]
                   + 200.0 * np.sin(2 * np.pi * 3.3 * time))
     assert loud.excess

@@ -15,7 +15,9 @@ Unexplained fraction
     ``1 - q(V_null) / V`` at the surrogates' 97.5 % and 2.5 % quantiles: the spread a record
     of this length has by chance (and, when the PSD was fitted, the spread of its parameters,
     which the surrogates draw from their standard errors). The excess is significant when
-    fewer than ``level`` of the surrogates reach ``V``.
+    fewer than ``level`` of the surrogates reach ``V``. When the whole interval is below zero
+    (and no band exceeds) the noise model makes more than the residual has: it is *overstated*
+    (:attr:`ResidualBudget.overstated`), fitted poorly to this record, and cannot vouch for it.
 Bands
     A band from ``1 / T`` to :data:`MIN_BAND_BINS` ``/ T`` (the slow part: trends and steps),
     then octaves up to 0.4 Nyquist: the record's periodogram power in each
@@ -142,6 +144,15 @@ class ResidualBudget:
     suggest: bool = True
 
     @property
+    def overstated(self) -> bool:
+        """The noise model makes more variance than the residual has, beyond chance (the 95 %
+        interval of the unexplained fraction below zero) and no band exceeds: a noise model
+        fitted poorly to this record (on the real lab record its white floor came out at three
+        times the residual's RMS). It then cannot vouch for the residual, and "explained" would
+        be the wrong word."""
+        return not self.excess and self.interval[1] < 0.0
+
+    @property
     def exceeding_bands(self) -> list[SpectralBand]:
         return [band for band in self.bands if band.exceeds]
 
@@ -162,6 +173,16 @@ class ResidualBudget:
                     f"{where}: the model misses structure"
                     + (", so look for what the residual depends on (drillid diagnose "
                        "--discover)" if suggest else ""))
+        if self.overstated:
+            ratio = self.expected_variance / self.observed_variance
+            return (f"the noise model (eta and the sensor noise) makes {ratio:.2g} times the "
+                    f"residual's variance (unexplained {share}): it overstates the noise on "
+                    "this record (see its PSD and white floor against the residual's in the "
+                    "budget figure), so it cannot tell whether the model misses structure; the "
+                    "dependence search" + (" (drillid diagnose --discover)" if suggest else "")
+                    + " judges the speed, angle and channel variables against the record's own "
+                    "residual instead, the trends and steps in time and depth against this "
+                    "noise model")
         return (f"the noise model (eta and the sensor noise) explains the residual: unexplained "
                 f"{share}, within chance (p = {self.p_value:.2g})")
 
@@ -171,6 +192,7 @@ class ResidualBudget:
             "interval": list(self.interval),
             "p_value": self.p_value,
             "excess": self.excess,
+            "overstated": self.overstated,
             "observed_variance": self.observed_variance,
             "expected_variance": self.expected_variance,
             "band_hz": list(self.band_hz),
