@@ -318,9 +318,14 @@ def out_file_option(help: str, *, required: bool = False, aliases: Sequence[str]
 
 def speed_option(default: float | None = 12.6,
                  help: str = "Top-drive speed [rad/s] (the field record's 12.6).") -> Callable:
-    """The ``--omega SPEED`` option: one top-drive speed in rad/s."""
-    return click.option("--omega", "omega", type=float, default=default,
-                        required=default is None, show_default=default is not None, help=help)
+    """The ``--omega SPEED`` option: one top-drive speed in rad/s (required when ``default`` is
+    None)."""
+    if default is None:
+        # No explicit default: click 8.5 counts an explicit None as given, and `required`
+        # would never fire (simulate without --omega then failed deep inside with a TypeError).
+        return click.option("--omega", "omega", type=float, required=True, help=help)
+    return click.option("--omega", "omega", type=float, default=default, show_default=True,
+                        help=help)
 
 
 def _step_value(_context: click.Context, _param: click.Parameter, value: str | None

@@ -25,6 +25,7 @@ from drillid.cli.main import cli
         (["stochastic", "--omega", "12.6", "--params", "missing.toml", "--out", "x"],
          "missing.toml"),
         (["demo", "--record", "missing.toml", "--duration", "5"], "missing.toml"),
+        (["simulate", "--duration", "20"], "Missing option '--omega'"),
     ],
 )
 def test_bad_input_is_a_clear_error(arguments, message, tmp_path, monkeypatch):
