@@ -16,6 +16,7 @@ CASES: dict[str, str] = {
     "DIAGNOSE": "drillid.bench.diagnose:run",
     "DRIVE": "drillid.bench.top_drive:run",
     "LAWFIT": "drillid.bench.lawfit:run",
+    "STARTUP": "drillid.bench.startup:run",
 }
 #: Cases run only when named (``--cases STUDY``): minutes of work, not part of the default set.
 ON_REQUEST: dict[str, str] = {

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
 import click
+import numpy as np
 
 from drillid.cli.common import (
     apply_top_drive,
@@ -69,17 +71,25 @@ def top_drive_summary(string: Any, result: Any) -> dict[str, Any]:
     from drillid.model.drives.system import string_properties
 
     spec = string.top_drive
-    steady = result.frame()
-    steady = steady[steady["time_s"] >= steady["time_s"].iloc[-1] / 2]
+    time = result.time
+    steady = time >= time[-1] / 2
+    top_speed = result.column("top_speed_rad_s")[steady]
+    motor_torque = result.column("motor_torque_Nm")[steady]
     return {
         "name": spec.name,
         "values": spec.values(string_properties(string)),
         "given": sorted(dict(spec.given)),
-        "top_speed_range_rad_s": [float(steady["top_speed_rad_s"].min()),
-                                  float(steady["top_speed_rad_s"].max())],
-        "motor_torque_range_Nm": [float(steady["motor_torque_Nm"].min()),
-                                  float(steady["motor_torque_Nm"].max())],
+        "top_speed_range_rad_s": _finite_range(top_speed),
+        "motor_torque_range_Nm": _finite_range(motor_torque),
     }
+
+
+def _finite_range(values: Any) -> list[float]:
+    """[min, max] of the finite values (NaN when there are none), as pandas gave them."""
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return [math.nan, math.nan]
+    return [float(finite.min()), float(finite.max())]
 
 
 def run_model(string_path: Path, params: Path, omega: float, duration: float, scheme: str,

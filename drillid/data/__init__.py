@@ -13,35 +13,40 @@ Typical use::
     fit_samples = slip_mask(m)
 """
 
-from drillid.data.checks import detect_glitches, fill_gaps, find_erratic, find_spikes, find_stuck
-from drillid.data.columns import (
-    CANONICAL_NAMES,
-    COLUMNS,
-    REQUIRED_NAMES,
-    Column,
-    ColumnSpec,
-    DataCard,
-    parse_column_mapping,
-    read_data_card,
-)
-from drillid.data.load import Measurements, load_measurements
-from drillid.data.prepared import (
-    PreparedData,
-    default_margin,
-    prepare_data,
-    slip_mask,
-    with_smoothing,
-)
-from drillid.data.preprocess import (
-    Phases,
-    bit_acceleration,
-    lowpass,
-    mean_cycle,
-    segment_cycles,
-    segment_phases,
-    stick_threshold,
-)
-from drillid.data.units import UNITS, conversion_factor, known_units, to_si
+import importlib
+from typing import Any
+
+#: Each public name and the submodule it lives in. The submodules are imported when a name is
+#: first used (PEP 562): every command imports some part of drillid.data (a unit table, a
+#: column name), and importing all of it at once pulled pandas into ``drillid simulate``.
+_WHERE = {
+    "detect_glitches": "checks", "fill_gaps": "checks", "find_erratic": "checks",
+    "find_spikes": "checks", "find_stuck": "checks",
+    "CANONICAL_NAMES": "columns", "COLUMNS": "columns", "REQUIRED_NAMES": "columns",
+    "Column": "columns", "ColumnSpec": "columns", "DataCard": "columns",
+    "parse_column_mapping": "columns", "read_data_card": "columns",
+    "Measurements": "load", "load_measurements": "load",
+    "PreparedData": "prepared", "default_margin": "prepared", "prepare_data": "prepared",
+    "slip_mask": "prepared", "with_smoothing": "prepared",
+    "Phases": "preprocess", "bit_acceleration": "preprocess", "lowpass": "preprocess",
+    "mean_cycle": "preprocess", "segment_cycles": "preprocess", "segment_phases": "preprocess",
+    "stick_threshold": "preprocess",
+    "UNITS": "units", "conversion_factor": "units", "known_units": "units", "to_si": "units",
+}
+
+
+def __getattr__(name: str) -> Any:
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'drillid.data' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"drillid.data.{module}"), name)
+    globals()[name] = value  # later lookups skip this function
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __all__ = [
     "CANONICAL_NAMES",

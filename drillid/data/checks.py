@@ -4,6 +4,10 @@ Each check either raises :class:`~drillid.errors.DataError` with a message that 
 problem and the fix, or returns boolean masks of the samples it found suspicious. Suspicious
 samples are masked and reported, never silently repaired: a calibration must not fit a sensor
 glitch, and must not quietly drop data either.
+
+Start-up: scipy.signal, scipy.stats and scipy.ndimage are imported inside the checks that use
+them; every command imports :mod:`drillid.data`, and at module level they cost about 1.3 s of
+``drillid simulate``'s 2.7 s (``python -X importtime``).
 """
 
 from __future__ import annotations
@@ -13,9 +17,6 @@ import logging
 import numpy as np
 import pandas as pd
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.ndimage import uniform_filter1d
-from scipy.signal import savgol_filter
-from scipy.stats import norm
 
 from drillid.errors import DataError
 
@@ -202,6 +203,8 @@ def spike_threshold(count: int, false_alarm: float = SPIKE_FALSE_ALARM) -> float
     """
     if not 0.0 < false_alarm < 1.0:
         raise DataError(f"false_alarm must lie in (0, 1), got {false_alarm}")
+    from scipy.stats import norm  # imported when used (module docstring: start-up)
+
     return float(norm.isf(false_alarm / (2.0 * max(int(count), 1))))
 
 
@@ -302,6 +305,8 @@ def find_spikes(
     score = np.where(same_sign, np.minimum(np.abs(linear), np.abs(hampel)), 0.0) / scale
     score = np.where(finite, score, 0.0)
     strong = score > spike_threshold(count, false_alarm)
+    from scipy.stats import norm  # imported when used (module docstring: start-up)
+
     weak = score > float(norm.isf(SPIKE_FLANK_LEVEL / 2.0))
     return _grow(strong, weak, np.sign(linear))
 
@@ -375,6 +380,10 @@ def find_erratic(
     smooth_window = _odd_window(smooth_s, sample_rate_hz, 5)
     if finite.sum() < max(smooth_window, 10):
         return np.zeros(values.size, dtype=bool)
+    # Imported when used (module docstring: start-up).
+    from scipy.ndimage import uniform_filter1d
+    from scipy.signal import savgol_filter
+
     filled = fill_gaps(values)
     residual = filled - savgol_filter(filled, smooth_window, 2)
     window = _odd_window(window_s, sample_rate_hz, 5)

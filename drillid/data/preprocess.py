@@ -17,8 +17,6 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 import pandas as pd
-from scipy.interpolate import make_smoothing_spline
-from scipy.signal import butter, savgol_filter, sosfiltfilt
 
 from drillid.data.checks import fill_gaps, sampling_rate
 from drillid.errors import DataError
@@ -71,6 +69,8 @@ def lowpass(x: np.ndarray, sample_rate_hz: float, cutoff_hz: float, order: int =
         raise DataError(
             f"cutoff {cutoff_hz} Hz must lie between 0 and the Nyquist frequency {nyquist} Hz"
         )
+    from scipy.signal import butter, sosfiltfilt  # imported when used (start-up)
+
     sos = butter(order, cutoff_hz, btype="low", fs=sample_rate_hz, output="sos")
     try:
         return sosfiltfilt(sos, x)
@@ -130,6 +130,8 @@ def bit_acceleration(
     if method == "gradient":
         return np.gradient(speed, time)
     if method == "spline":
+        from scipy.interpolate import make_smoothing_spline  # imported when used (start-up)
+
         try:
             spline = make_smoothing_spline(time, speed, lam=smoothing)
         except ValueError as error:
@@ -149,6 +151,8 @@ def bit_acceleration(
             f"Savitzky-Golay window of {window} samples is longer than the signal "
             f"({speed.size} samples); shorten window_s"
         )
+    from scipy.signal import savgol_filter  # imported when used (start-up)
+
     return savgol_filter(speed, window, polyorder, deriv=1, delta=1.0 / rate)
 
 
@@ -525,6 +529,8 @@ def smooth_within_slip(speed: np.ndarray, stick: np.ndarray, window: int,
     samples), or central differences. Stick samples keep their values (the fit never uses
     them) and a zero acceleration.
     """
+    from scipy.signal import savgol_filter  # imported when used (start-up)
+
     speed = np.asarray(speed, dtype=float)
     smoothed = speed.copy()
     acceleration = np.zeros_like(speed)

@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from drillid.simulate import metrics as response_metrics
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 __all__ = ["OUTPUT_COLUMNS", "SimulationResult"]
 
@@ -77,6 +80,8 @@ class SimulationResult:
         return self.column("top_speed_rad_s")
 
     def frame(self) -> pd.DataFrame:
+        import pandas as pd  # imported when used: 0.3 s of a short `drillid simulate`
+
         return pd.DataFrame(self.data, columns=list(OUTPUT_COLUMNS))
 
     def metrics(self, **options) -> response_metrics.ResponseMetrics:

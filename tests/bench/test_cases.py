@@ -142,3 +142,13 @@ def test_discover_case_finds_the_hidden_modulation_and_times_it_against_the_refe
     assert ratio["value"] == pytest.approx(result["discover_s"] / result["reference_s"])
     # A row without a target says so: no "met" for it.
     assert row(result, "--discover wall time")["ok"] is None
+
+
+@pytest.mark.slow
+def test_startup_case_times_the_commands_against_numpy_and_lists_no_deferred_import() -> None:
+    result = run_case("STARTUP")
+    assert 0 < result["numpy_s"] and 0 < result["help_s"] and 0 < result["simulate_s"]
+    assert row(result, "drillid --help")["target"] == "<= 4"
+    assert row(result, "drillid simulate")["target"] == "<= 8"
+    # Not a timing: what each command's module imports before it is used.
+    assert result["deferred_imports"] and not any(result["deferred_imports"].values())

@@ -50,3 +50,43 @@ def test_help_imports_no_command_module() -> None:
     assert "Commands:" in result.stdout
     loaded = [m for m in modules if any(m == h or m.startswith(h + ".") for h in HEAVY)]
     assert not loaded, loaded
+
+
+#: What no command may import before it is used (issue 26): seconds of start-up each.
+DEFERRED = ("matplotlib", "dask", "scipy.stats", "scipy.signal", "pandas")
+
+
+def _loaded_by(script: str) -> list[str]:
+    result = subprocess.run([sys.executable, "-c", script + "\nimport sys, json\n"
+                             "print(json.dumps(sorted(sys.modules)))"],
+                            capture_output=True, text=True, check=True)
+    modules = json.loads(result.stdout.splitlines()[-1])
+    return [m for m in modules if any(m == d or m.startswith(d + ".") for d in DEFERRED)]
+
+
+def test_no_command_module_imports_plotting_statistics_signal_processing_or_dask() -> None:
+    modules = sorted({entry.target.split(":")[0] for entry in COMMANDS.values()})
+    script = "import importlib\n" + "".join(f"importlib.import_module({m!r})\n"
+                                             for m in modules)
+    assert not _loaded_by(script)
+
+
+def test_a_short_simulation_imports_none_of_them_either(tmp_path) -> None:
+    script = ("from drillid.cli.main import cli\n"
+              "try:\n"
+              f"    cli(['simulate', '--omega', '12.6', '--duration', '20', '--json', "
+              f"{str(tmp_path / 's.json')!r}])\n"
+              "except SystemExit as stop:\n"
+              "    assert not stop.code, stop.code\n")
+    assert not _loaded_by(script)
+    assert json.loads((tmp_path / "s.json").read_text())["top_drive"]["name"] == "constant"
+
+
+def test_drillid_data_names_resolve_when_used() -> None:
+    import drillid.data
+
+    assert set(drillid.data.__all__) == set(drillid.data._WHERE)
+    for name in drillid.data.__all__:
+        assert getattr(drillid.data, name) is not None
+    with pytest.raises(AttributeError, match="no attribute 'missing'"):
+        drillid.data.missing  # noqa: B018
