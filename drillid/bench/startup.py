@@ -52,9 +52,17 @@ def _deferred_imports(module: str) -> list[str]:
     return sorted({d for d in DEFERRED for m in loaded if m == d or m.startswith(d + ".")})
 
 
-def run(quick: bool = False) -> dict[str, Any]:
-    from drillid.cli.main import COMMANDS
+def _command_modules() -> list[str]:
+    """The command modules, from the command line's own table, read in a fresh interpreter
+    (the CLI sits above the benchmarks: it is measured from outside, as ``STUDY`` runs it)."""
+    script = ("import json\nfrom drillid.cli.main import COMMANDS\n"
+              "print(json.dumps(sorted({e.target.split(':')[0] for e in COMMANDS.values()})))")
+    output = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                            check=True).stdout
+    return json.loads(output.splitlines()[-1])
 
+
+def run(quick: bool = False) -> dict[str, Any]:
     repeats = 2 if quick else 5
     drillid = [sys.executable, "-c", "from drillid.cli.main import cli; cli()"]
     with tempfile.TemporaryDirectory() as folder:
@@ -64,8 +72,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         numpy_s = _best_wall([sys.executable, "-c", "import numpy"], repeats)
         help_s = _best_wall(drillid + ["--help"], repeats)
         simulate_s = _best_wall(drillid + SIMULATE, repeats)
-    modules = sorted({entry.target.split(":")[0] for entry in COMMANDS.values()})
-    imports = {module: _deferred_imports(module) for module in modules}
+    imports = {module: _deferred_imports(module) for module in _command_modules()}
     help_ratio, simulate_ratio = help_s / numpy_s, simulate_s / numpy_s
     rows = [
         {"metric": "python -c 'import numpy'", "value": numpy_s, "unit": "s", "target": "-",
