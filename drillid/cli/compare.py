@@ -255,8 +255,16 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
         from drillid.model.string import StringDescription
 
         string = StringDescription.from_toml(string_path or DEFAULT_STRING)
+        if string_path is None:
+            # A record of another rig scored against the 5-km field string would look like a
+            # model error (a one-mode user record came out 76 % off): say whose string it is.
+            click.echo("string of the dynamic level: the shipped field string (the paper's "
+                       "Table 1), no --string given; for a record of another rig give --string "
+                       "FILE, or --no-dynamic")
         dynamic_result = dynamic_comparison(record, parameters.law, parameters.values, string)
         payload["dynamic_level"] = dynamic_payload(label, dynamic_result)
+        payload["dynamic_level"]["string"] = (str(string_path) if string_path is not None
+                                              else "the shipped field string (default)")
         models = [("before", label, dynamic_result)]
         if after is not None:
             dynamic_after = dynamic_comparison(record, after.law, after.values, string)

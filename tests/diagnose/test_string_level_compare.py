@@ -135,8 +135,11 @@ def test_compare_after_shows_the_string_level_before_and_after(sticking, tmp_pat
     table = "\n".join(lines[heading:])
     for key in ("period_s", "stick_s", *TORQUE_STATISTICS):
         assert key in table
+    # No --string: the output and the JSON say the shipped field string was used.
+    assert "string of the dynamic level: the shipped field string" in result.output
     payload = json.loads(out.read_text())
     before, after = payload["dynamic_level"], payload["dynamic_level_after"]
+    assert before["string"] == "the shipped field string (default)"
     assert after["model"] == sticking.law.label and before["model"] == PAPER.law.label
     assert set(TORQUE_STATISTICS) <= set(after["simulated"])
     assert after["mean_abs_relative_error"] < before["mean_abs_relative_error"]
