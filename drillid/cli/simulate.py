@@ -84,6 +84,12 @@ def top_drive_summary(string: Any, result: Any) -> dict[str, Any]:
     }
 
 
+def _positive_duration(value: float) -> float:
+    if not (math.isfinite(value) and value > 0):
+        raise click.BadParameter(f"must be a positive number of seconds, got {value:g}")
+    return value
+
+
 def _finite_range(values: Any) -> list[float]:
     """[min, max] of the finite values (NaN when there are none), as pandas gave them."""
     finite = values[np.isfinite(values)]
@@ -156,6 +162,7 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
 @effect_file_option()
 @speed_option(default=None, help="Top-drive speed [rad/s].")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
+              callback=lambda _context, _param, value: _positive_duration(value),
               help="Simulated time [s].")
 @click.option("--scheme", type=click.Choice(sorted(SCHEMES)), default=DEFAULT_SCHEME,
               show_default=True, help="Time-stepping scheme.")

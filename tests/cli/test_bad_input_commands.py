@@ -26,6 +26,8 @@ from drillid.cli.main import cli
          "missing.toml"),
         (["demo", "--record", "missing.toml", "--duration", "5"], "missing.toml"),
         (["simulate", "--duration", "20"], "Missing option '--omega'"),
+        (["simulate", "--omega", "12.6", "--duration", "-5"],
+         "Invalid value for '--duration': must be a positive number of seconds, got -5"),
     ],
 )
 def test_bad_input_is_a_clear_error(arguments, message, tmp_path, monkeypatch):
