@@ -452,13 +452,22 @@ class LawProblem:
             # valleys of this law (b0-b2-beta1).
             sensitivity = ca.jacobian(model1, z1)
             hessian1 = weight * ca.mtimes(sensitivity.T, sensitivity)
+        options = jit_options() if self.jit else {}
         sample = ca.Function("sample", [*inputs1, weight],
-                             [loss1, ca.gradient(loss1, z1), hessian1],
-                             jit_options() if self.jit else {})
+                             [loss1, ca.gradient(loss1, z1), hessian1], options)
+        # The objective alone, for Ipopt's f evaluations (several per iteration in the line
+        # search): a call of ``sample`` computes every output, so f through it paid for the
+        # per-sample gradient and Hessian each time (measured: about 70 % of a quick smoothing
+        # fit). Same expression, same operations, same reduction order: the same loss, bit for
+        # bit.
+        sample_loss = ca.Function("sample_loss", [*inputs1, weight], [loss1], options)
         summed = sample.map(self.n, [True] + [False] * 6, [True, True, True])
+        summed_loss = sample_loss.map(self.n, [True] + [False] * 6, [True])
         z = ca.MX.sym("z", len(self.free))
         weights = ca.MX.sym("weights", 1, self.n)
-        loss, gradient, hessian_matrix = summed(z, *self._data_arguments(), weights)
+        data = self._data_arguments()
+        loss_with_derivatives, gradient, hessian_matrix = summed(z, *data, weights)
+        loss = summed_loss(z, *data, weights)
         constraints, self._g_lower = self._constraints(z)
         g = ca.vertcat(*constraints) if constraints else ca.MX(0, 1)
         lam_f = ca.MX.sym("lam_f")
@@ -467,8 +476,9 @@ class LawProblem:
         hess_lag = ca.Function("hess_lag", [z, weights, lam_f, lam_g],
                                [ca.triu(lam_f * hessian_matrix)],
                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-        grad_f = ca.Function("grad_f", [z, weights], [loss, gradient], ["x", "p"],
-                             ["f", "grad_f_x"])
+        # Gradient and loss from one call (the loss is the same number as ``loss``).
+        grad_f = ca.Function("grad_f", [z, weights], [loss_with_derivatives, gradient],
+                             ["x", "p"], ["f", "grad_f_x"])
         built = {"nlp": {"x": z, "p": weights, "f": loss, "g": g}, "hess_lag": hess_lag,
                  "grad_f": grad_f, "loss": ca.Function("loss", [z, weights], [loss])}
         self._functions[hessian] = built
