@@ -453,21 +453,24 @@ class LawProblem:
             sensitivity = ca.jacobian(model1, z1)
             hessian1 = weight * ca.mtimes(sensitivity.T, sensitivity)
         options = jit_options() if self.jit else {}
-        sample = ca.Function("sample", [*inputs1, weight],
-                             [loss1, ca.gradient(loss1, z1), hessian1], options)
-        # The objective alone, for Ipopt's f evaluations (several per iteration in the line
-        # search): a call of ``sample`` computes every output, so f through it paid for the
-        # per-sample gradient and Hessian each time (measured: about 70 % of a quick smoothing
-        # fit). Same expression, same operations, same reduction order: the same loss, bit for
-        # bit.
+        # One per-sample function per thing Ipopt asks for: a call computes every output of
+        # its function, so one function of loss, gradient and Hessian made each f evaluation
+        # (several per iteration, in the line search) pay for the gradient and the Hessian,
+        # and each iteration compute all three twice (grad_f, then hess_lag); measured: about
+        # 70 % of a quick smoothing-selection fit. Same expressions, same operations, same
+        # reduction order: every value is the same, bit for bit.
+        reduce_in = [True] + [False] * 6
         sample_loss = ca.Function("sample_loss", [*inputs1, weight], [loss1], options)
-        summed = sample.map(self.n, [True] + [False] * 6, [True, True, True])
-        summed_loss = sample_loss.map(self.n, [True] + [False] * 6, [True])
+        sample_gradient = ca.Function("sample_gradient", [*inputs1, weight],
+                                      [loss1, ca.gradient(loss1, z1)], options)
+        sample_hessian = ca.Function("sample_hessian", [*inputs1, weight], [hessian1], options)
         z = ca.MX.sym("z", len(self.free))
         weights = ca.MX.sym("weights", 1, self.n)
         data = self._data_arguments()
-        loss_with_derivatives, gradient, hessian_matrix = summed(z, *data, weights)
-        loss = summed_loss(z, *data, weights)
+        loss = sample_loss.map(self.n, reduce_in, [True])(z, *data, weights)
+        loss_with_gradient, gradient = sample_gradient.map(self.n, reduce_in, [True, True])(
+            z, *data, weights)
+        hessian_matrix = sample_hessian.map(self.n, reduce_in, [True])(z, *data, weights)
         constraints, self._g_lower = self._constraints(z)
         g = ca.vertcat(*constraints) if constraints else ca.MX(0, 1)
         lam_f = ca.MX.sym("lam_f")
@@ -477,7 +480,7 @@ class LawProblem:
                                [ca.triu(lam_f * hessian_matrix)],
                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         # Gradient and loss from one call (the loss is the same number as ``loss``).
-        grad_f = ca.Function("grad_f", [z, weights], [loss_with_derivatives, gradient],
+        grad_f = ca.Function("grad_f", [z, weights], [loss_with_gradient, gradient],
                              ["x", "p"], ["f", "grad_f_x"])
         built = {"nlp": {"x": z, "p": weights, "f": loss, "g": g}, "hess_lag": hess_lag,
                  "grad_f": grad_f, "loss": ca.Function("loss", [z, weights], [loss])}
