@@ -273,9 +273,12 @@ class Simulator:
                 f"({string.top_drive.name}) has another number of states: build a new "
                 "Simulator instead"
             )
+        # Built here once and handed on: left to each copy, every copy (a cycle fit makes one
+        # per simulation) generated the kernels' C source again only to find the same loaded
+        # library by its hash (measured: about 16 ms a simulation). Same library either way.
+        self.compiled  # noqa: B018 - computes and caches the cached_property
         for name in ("kernels", "compiled"):
-            if name in self.__dict__:
-                other.__dict__[name] = self.__dict__[name]
+            other.__dict__[name] = self.__dict__[name]
         return other
 
     @property

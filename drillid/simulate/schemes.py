@@ -42,6 +42,7 @@ mode. The simulator refuses a larger step.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import ClassVar
@@ -291,6 +292,28 @@ class Scheme:
         return Kernels(start, predict, residual, update, observe, nx, nz, nc)
 
 
+@functools.lru_cache(maxsize=4096)
+def _mode_matrices(omega: float, zeta: float, dt: float) -> tuple[np.ndarray, ...]:
+    """:meth:`ExponentialScheme.mode_matrices`, computed once per (omega, zeta, dt).
+
+    Every simulator computes its constants, and a cycle fit builds one per simulation on the
+    same string (hundreds per fit): each mode's 4x4 matrix exponential was recomputed with
+    the same inputs every time (measured: 50 s of expm in tests/identify/test_cyclefit.py on a
+    loaded 2-core machine). A pure function of its three numbers, so the cache changes no
+    value.
+    """
+    a_matrix = np.array([[0.0, 1.0], [-(omega**2), -2 * zeta * omega]])
+    augmented = np.zeros((4, 4))
+    augmented[:2, :2] = a_matrix * dt
+    augmented[:2, 2] = np.array([0.0, 1.0]) * dt
+    augmented[2, 3] = 1.0
+    exponential = scipy.linalg.expm(augmented)
+    propagator = exponential[:2, :2]
+    gamma_0 = exponential[:2, 2]  # integral of e^{A(h-s)} B ds
+    gamma_1 = exponential[:2, 3]  # integral of e^{A(h-s)} B s/h ds
+    return propagator, gamma_0 - gamma_1, gamma_1
+
+
 class ExponentialScheme(Scheme):
     """Exact propagation of every modal oscillator over the step, bit torque implicit.
 
@@ -324,16 +347,8 @@ class ExponentialScheme(Scheme):
     @staticmethod
     def mode_matrices(omega: float, zeta: float, dt: float) -> tuple[np.ndarray, ...]:
         """E = exp(A dt) and the first-order-hold input vectors (Gamma_a, Gamma_b)."""
-        a_matrix = np.array([[0.0, 1.0], [-(omega**2), -2 * zeta * omega]])
-        augmented = np.zeros((4, 4))
-        augmented[:2, :2] = a_matrix * dt
-        augmented[:2, 2] = np.array([0.0, 1.0]) * dt
-        augmented[2, 3] = 1.0
-        exponential = scipy.linalg.expm(augmented)
-        propagator = exponential[:2, :2]
-        gamma_0 = exponential[:2, 2]  # integral of e^{A(h-s)} B ds
-        gamma_1 = exponential[:2, 3]  # integral of e^{A(h-s)} B s/h ds
-        return propagator, gamma_0 - gamma_1, gamma_1
+        # Copies: the cached arrays must not be changed by a caller.
+        return tuple(m.copy() for m in _mode_matrices(float(omega), float(zeta), float(dt)))
 
     def numeric(self, model: ReducedModel, dt: float) -> tuple[np.ndarray, float, float]:
         m = model.modes
