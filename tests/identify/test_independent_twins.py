@@ -15,7 +15,9 @@ fails the day the gap closes, so the page and this file are updated with it.
 
 from __future__ import annotations
 
+import copy
 import math
+from typing import Any
 
 import pytest
 
@@ -25,6 +27,7 @@ from tests.twins import TwinSpec, make_record
 from tests.twins.matrix import (
     FLOOR_TARGET,
     SLOPE_TARGET,
+    Cell,
     compact_cells,
     curve_error,
     miss_reason,
@@ -52,6 +55,26 @@ def test_every_documented_miss_has_its_measured_reason() -> None:
             assert miss_reason(cells[name].spec, target), (name, target)
 
 
+#: Rows of :func:`run_cell` on the defaults, by cell (one pytest process each; run_cell is
+#: deterministic: the record is the generator's for the spec's seed, the calibration has no
+#: randomness).
+_DEFAULT_ROWS: dict[tuple[str, str], dict[str, Any]] = {}
+
+
+def _default_row(cell: Cell) -> dict[str, Any]:
+    """``run_cell(cell)`` with no options, computed once per process.
+
+    The paper's base cell is calibrated on the defaults by the parametrized test and again by
+    the turning-points test (its "with the turning points left out" half): the same record
+    and the same call, so the second gets the first's row instead of a second calibration of
+    a 600-s record. A copy, so a test adding keys does not change what the other sees.
+    """
+    key = (cell.name, repr(cell.spec))
+    if key not in _DEFAULT_ROWS:
+        _DEFAULT_ROWS[key] = run_cell(cell)
+    return copy.deepcopy(_DEFAULT_ROWS[key])
+
+
 def _met(row: dict) -> dict[str, bool]:
     short = row["duration_s"] <= 300.0
     return {
@@ -65,7 +88,7 @@ def _met(row: dict) -> dict[str, bool]:
 @pytest.mark.slow
 @pytest.mark.parametrize("cell", compact_cells(), ids=lambda cell: cell.name)
 def test_the_default_calibration_meets_the_targets_on_a_record_it_did_not_make(cell) -> None:
-    row = run_cell(cell)
+    row = _default_row(cell)
     row["duration_s"] = cell.spec.duration_s
     misses = KNOWN_MISSES.get(cell.name, {})
     met = _met(row)
@@ -86,7 +109,7 @@ def test_leaving_out_the_turning_points_is_what_frees_eta_from_the_laws_error() 
     -3.13, the floor pushed to zero); left out, the slope is within 0.3 and the curve within
     1 %. The default calibration, each way, as the page measures it."""
     base = next(cell for cell in compact_cells() if cell.name == "paper: base")
-    with_step = run_cell(base)
+    with_step = _default_row(base)
     without = run_cell(base, fit_options={"mask_turning_points": False})
     assert abs(with_step["slope_error"]) <= SLOPE_TARGET, with_step["slope"]
     assert abs(without["slope_error"]) > SLOPE_TARGET, without["slope"]
