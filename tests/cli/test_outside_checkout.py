@@ -79,6 +79,7 @@ def test_outside_a_checkout_nothing_is_found_although_drillid_is_imported_from_o
     (["calibrate-lab-report"], "--report"),
     (["diagnose-lab-report", "--quick"], "--report"),
     (["identification-report", "--quick"], "--report"),
+    (["discovery-report", "--quick"], "--report"),
 ])
 def test_page_writers_outside_a_checkout_need_their_output(arguments: list[str], option: str,
                                                            outside: Path) -> None:
