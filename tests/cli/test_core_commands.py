@@ -80,6 +80,7 @@ def test_simulate_rejects_a_file_that_is_not_a_parameter_file(runner, tmp_path):
     assert result.exit_code == 2 and "not a drillid parameter file" in result.output
 
 
+@pytest.mark.slow  # 32-33 s measured (two workers, idle): over the marker's 20 s
 def test_demo_runs_and_saves_figures(runner, tmp_path):
     result = runner.invoke(cli, ["demo", "--report", str(tmp_path), "--duration", "200",
                                  "--quick"])
@@ -114,6 +115,7 @@ def test_demo_runs_and_saves_figures(runner, tmp_path):
         assert (tmp_path / "story" / name).stat().st_size > 10_000, name
 
 
+@pytest.mark.slow  # 56-64 s measured (two workers, idle): over the marker's 20 s
 def test_validate_quick_writes_the_report(runner, tmp_path):
     out = tmp_path / "validation.md"
     result = runner.invoke(cli, ["validate", "--quick", "--out", str(out)])
