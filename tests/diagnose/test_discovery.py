@@ -167,6 +167,11 @@ def test_the_budget_flags_a_band_the_noise_model_lacks_and_not_the_noise_itself(
                   + 200.0 * np.sin(2 * np.pi * 3.3 * time))
     assert loud.excess
     assert [b.low_hz <= 3.3 < b.high_hz for b in loud.bands if b.exceeds] == [True]
+    # The line lies above the total's band (to 2.5 Hz): the total is within chance, and the
+    # sentence says the spectrum, not the total, is what the noise model misses.
+    assert loud.interval[0] <= 0.0
+    assert "accounts for the residual's total variance" in loud.sentence()
+    assert "but not for its spectrum" in loud.sentence()
 
 
 def test_a_record_without_wob_skips_the_variables_it_lacks() -> None:

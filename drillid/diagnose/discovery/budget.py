@@ -168,11 +168,17 @@ class ResidualBudget:
         where = ("; the residual's spectrum exceeds the noise model's in "
                  + ", ".join(f"{b.low_hz:.2g}-{b.high_hz:.2g} Hz ({b.ratio:.2g} times)"
                              for b in bands)) if bands else ""
+        look = (", so look for what the residual depends on (drillid diagnose --discover)"
+                if suggest else "")
+        if self.excess and low <= 0.0:
+            # Only bands exceed: the total is within chance, and "does not explain -7 %" would
+            # read as nonsense (the demo's refitted model printed it).
+            return (f"the noise model (eta and the sensor noise) accounts for the residual's "
+                    f"total variance (unexplained {share}), but not for its spectrum{where}: "
+                    f"the model misses structure{look}")
         if self.excess:
             return (f"the noise model (eta and the sensor noise) does not explain {share}"
-                    f"{where}: the model misses structure"
-                    + (", so look for what the residual depends on (drillid diagnose "
-                       "--discover)" if suggest else ""))
+                    f"{where}: the model misses structure{look}")
         if self.overstated:
             ratio = self.expected_variance / self.observed_variance
             return (f"the noise model (eta and the sensor noise) makes {ratio:.2g} times the "
