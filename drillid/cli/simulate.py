@@ -73,7 +73,7 @@ def top_drive_summary(string: Any, result: Any) -> dict[str, Any]:
     spec = string.top_drive
     time = result.time
     steady = time >= time[-1] / 2
-    top_speed = result.column("top_speed_rad_s")[steady]
+    top_speed = result.top_speed[steady]
     motor_torque = result.column("motor_torque_Nm")[steady]
     return {
         "name": spec.name,
@@ -84,7 +84,7 @@ def top_drive_summary(string: Any, result: Any) -> dict[str, Any]:
     }
 
 
-def _positive_duration(value: float) -> float:
+def _positive_duration(_context: click.Context, _param: click.Parameter, value: float) -> float:
     if not (math.isfinite(value) and value > 0):
         raise click.BadParameter(f"must be a positive number of seconds, got {value:g}")
     return value
@@ -162,7 +162,7 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
 @effect_file_option()
 @speed_option(default=None, help="Top-drive speed [rad/s].")
 @click.option("--duration", type=float, default=2000.0, show_default=True,
-              callback=lambda _context, _param, value: _positive_duration(value),
+              callback=_positive_duration,
               help="Simulated time [s].")
 @click.option("--scheme", type=click.Choice(sorted(SCHEMES)), default=DEFAULT_SCHEME,
               show_default=True, help="Time-stepping scheme.")

@@ -48,36 +48,4 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_WHERE))
 
 
-__all__ = [
-    "CANONICAL_NAMES",
-    "COLUMNS",
-    "REQUIRED_NAMES",
-    "UNITS",
-    "Column",
-    "ColumnSpec",
-    "DataCard",
-    "Measurements",
-    "Phases",
-    "PreparedData",
-    "bit_acceleration",
-    "conversion_factor",
-    "default_margin",
-    "detect_glitches",
-    "fill_gaps",
-    "find_erratic",
-    "find_spikes",
-    "find_stuck",
-    "known_units",
-    "load_measurements",
-    "lowpass",
-    "mean_cycle",
-    "parse_column_mapping",
-    "prepare_data",
-    "read_data_card",
-    "segment_cycles",
-    "segment_phases",
-    "slip_mask",
-    "stick_threshold",
-    "to_si",
-    "with_smoothing",
-]
+__all__ = sorted(_WHERE)

@@ -10,6 +10,7 @@ import sys
 import click
 import pytest
 
+from drillid.bench.startup import DEFERRED
 from drillid.cli.main import COMMANDS, LazyGroup, cli
 
 #: What the command list must not import (each takes tenths of a second to seconds).
@@ -52,8 +53,6 @@ def test_help_imports_no_command_module() -> None:
     assert not loaded, loaded
 
 
-#: What no command may import before it is used (issue 26): seconds of start-up each.
-DEFERRED = ("matplotlib", "dask", "scipy.stats", "scipy.signal", "pandas")
 
 
 def _loaded_by(script: str) -> list[str]:
@@ -85,7 +84,6 @@ def test_a_short_simulation_imports_none_of_them_either(tmp_path) -> None:
 def test_drillid_data_names_resolve_when_used() -> None:
     import drillid.data
 
-    assert set(drillid.data.__all__) == set(drillid.data._WHERE)
     for name in drillid.data.__all__:
         assert getattr(drillid.data, name) is not None
     with pytest.raises(AttributeError, match="no attribute 'missing'"):
