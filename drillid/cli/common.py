@@ -434,6 +434,17 @@ def severity_threshold_option() -> Callable:
                         help="Severity threshold on gamma: P(gamma > threshold) is estimated.")
 
 
+def start_option(help: str = "Initial state of every run.", destination: str = "start"
+                 ) -> Callable:
+    """``--start``: the named initial state of the runs (:mod:`drillid.simulate.start`),
+    passed to the command as ``destination``."""
+    from drillid.simulate.start import DEFAULT_START, STARTS
+
+    names = "; ".join(f"{name}: {start.summary}" for name, start in STARTS.items())
+    return click.option("--start", destination, type=click.Choice(list(STARTS)),
+                        default=DEFAULT_START, show_default=True, help=f"{help} ({names}).")
+
+
 def executor_options() -> Callable:
     """``--workers`` and ``--scheduler``: where the realizations run."""
     return _stack([

@@ -24,6 +24,7 @@ from drillid.cli.common import (
     run_options,
     severity_threshold_option,
     speed_range_option,
+    start_option,
     string_option,
     write_json,
 )
@@ -34,19 +35,29 @@ DEFAULT_GRID_STEP = 1.0
 
 def _sampler(params: Path, string_path: Path, duration: float, seed: int,
              workers: int | None, scheduler: str | None, psd_scale: float = 1.0,
-             top_drive: tuple[str, dict[str, float]] | None = None) -> tuple[Any, Any]:
-    """A common-random-numbers sampler of the stochastic model and the executor it runs on."""
+             top_drive: tuple[str, dict[str, float]] | None = None, start: str = "rest",
+             step_speeds: tuple[float, ...] | None = None) -> tuple[Any, Any]:
+    """A common-random-numbers sampler of the stochastic model and the executor it runs on.
+
+    The string takes the parameter file's string-level values (its ``[string]`` table: modal
+    damping from a cycle-level calibration), as ``simulate`` and ``sweep`` do; ``start`` is the
+    initial state of every run, ``step_speeds`` where the time step is checked (default the
+    sampler's).
+    """
     from drillid.design.sampler import CommonRandomSampler
     from drillid.model.params_io import ModelParameters
     from drillid.model.string import StringDescription
     from drillid.sweep.executors import SerialExecutor, make_executor
 
     parameters = ModelParameters.read(params)
-    string = apply_top_drive(StringDescription.from_toml(string_path), top_drive)
+    string = parameters.apply_to_string(
+        apply_top_drive(StringDescription.from_toml(string_path), top_drive))
+    options = {} if step_speeds is None else {"step_speeds": tuple(step_speeds)}
     executor = SerialExecutor() if workers == 1 and not scheduler else make_executor(
         workers, scheduler)
     return CommonRandomSampler(parameters, string, duration=duration, root_seed=seed,
-                               executor=executor, psd_scale=psd_scale), executor
+                               executor=executor, psd_scale=psd_scale, start=start,
+                               **options), executor
 
 
 def _common(function: Callable) -> Callable:
@@ -58,6 +69,8 @@ def _common(function: Callable) -> Callable:
                      help="Acceptable P(gamma > threshold)."),
         click.option("--confidence", type=float, default=0.95, show_default=True,
                      help="One-sided confidence of the bound on that probability."),
+        start_option("Initial state of every run; with steady, speeds where steady rotation "
+                     "and stick-slip coexist (bistable) may be called safe, otherwise never"),
         executor_options(),
         json_option("Write the result as JSON."),
         report_option("Folder for figures."),
@@ -86,7 +99,8 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
                  risk: float, confidence: float, workers: int | None, scheduler: str | None,
                  json_path: Path | None, report_dir: Path | None,
                  omega: tuple[float, float, float | None], grid_step: float | None,
-                 resolution: float, max_samples: int, psd_scales: str) -> None:
+                 resolution: float, max_samples: int, psd_scales: str,
+                 start: str = "rest") -> None:
     """The lowest top speed whose upper confidence bound on P(gamma > THRESHOLD) <= RISK."""
     from drillid.design.robust_speed import RobustSpeed, deterministic_threshold
 
@@ -101,25 +115,31 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
         step = grid_step
     grid_step = step if step is not None else DEFAULT_GRID_STEP
     scales = [float(s) for s in psd_scales.split(",") if s.strip()] if psd_scales else []
+    # The step is checked across the searched range (its ends and middle).
+    speeds = (low, 0.5 * (low + high), high)
     sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler,
-                                 top_drive=top_drive)
+                                 top_drive=top_drive, start=start, step_speeds=speeds)
+    allow_bistable = start == "steady"
     try:
         search = RobustSpeed(threshold=threshold, risk=risk, confidence=confidence,
                              omega_range=(low, high), grid_step=grid_step,
-                             resolution=resolution, max_samples=max_samples)
+                             resolution=resolution, max_samples=max_samples,
+                             allow_bistable=allow_bistable)
         search.fit(sampler, progress=lambda message: click.echo(message, err=True))
         grid = sorted({round(w, 9) for w in search.decisions_})
         deterministic = deterministic_threshold(sampler, grid, threshold)
         result = search.to_dict(deterministic_threshold=deterministic["falls_below_at"])
         result["deterministic"] = deterministic
+        result["start"] = start
         robustness = []
         for scale in scales:
             scaled, _ = _sampler(params, string_path, duration, seed, 1, None, psd_scale=scale,
-                                 top_drive=top_drive)
+                                 top_drive=top_drive, start=start, step_speeds=speeds)
             scaled.executor = executor
             other = RobustSpeed(threshold=threshold, risk=risk, confidence=confidence,
                                 omega_range=(low, high), grid_step=grid_step,
-                                resolution=resolution, max_samples=max_samples).fit(scaled)
+                                resolution=resolution, max_samples=max_samples,
+                                allow_bistable=allow_bistable).fit(scaled)
             robustness.append({"psd_std_scale": scale, "omega_star": other.omega_star_,
                                "omega_star_low": other.omega_star_low_,
                                "omega_star_high": other.omega_star_high_,
@@ -137,7 +157,11 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
     click.echo(result["message"])
     click.echo(f"realizations: {result['realizations']} (against {result['grid_realizations']} "
                f"for {result['grid_description']})")
-    click.echo(describe_deterministic(deterministic, threshold, high))
+    click.echo(describe_deterministic(deterministic, threshold, high)
+               + f" (runs from {start})")
+    line = describe_bistable(result)
+    if line:
+        click.echo(line)
     for entry in result["psd_scale_study"]:
         click.echo(f"eta std x{entry['psd_std_scale']:g}: {entry['message']}")
 
@@ -174,13 +198,13 @@ def robust_design(params: Path, string_path: Path,
                   scheduler: str | None, json_path: Path | None, report_dir: Path | None,
                   omega: tuple[float, float, None], wob_scale: tuple[float, float],
                   gamma_max: float, objective: str, samples: int, variables: str,
-                  bounds: str | None, grid: str | None) -> None:
+                  bounds: str | None, grid: str | None, start: str = "rest") -> None:
     """Optimise Omega with other design variables (a WOB scale, the top drive's gains) on a
     surrogate with Ipopt, under risk and mean-gamma bounds, and verify the answer."""
     from drillid.design.design_vector import DesignVectorStudy
 
     sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler,
-                                 top_drive=top_drive)
+                                 top_drive=top_drive, start=start)
     try:
         design = _design_variables(variables, bounds, grid, omega, wob_scale, sampler.string)
         study = DesignVectorStudy(threshold=threshold, risk=risk, confidence=confidence,
@@ -257,6 +281,21 @@ def _interval(text: str | None, name: str) -> tuple[float, float] | None:
         raise click.BadParameter(f"{text!r}: give LOW:HIGH, a search interval (no STEP)",
                                  param_hint=name)
     return low, high
+
+
+def describe_bistable(result: dict[str, Any]) -> str:
+    """One line on the bistable speeds among those whose realizations were safe ('' if none)."""
+    speeds = result.get("bistable_speeds") or []
+    if not speeds:
+        return ""
+    checks = {d["omega"]: d["bistability"] for d in result["decisions"] if d.get("bistability")}
+    first = checks[speeds[0]]
+    runs = ", ".join(f"from {name} gamma = {g:.3g}" for name, g in first["gamma"].items())
+    listed = ", ".join(f"{w:g}" for w in speeds)
+    verdict = ("accepted as safe (--start steady)" if result.get("bistable_allowed") else
+               "not called safe (--start steady accepts them)")
+    return (f"bistable at {listed} rad/s: steady rotation and stick-slip coexist (at "
+            f"{speeds[0]:g} rad/s {runs}); {verdict}")
 
 
 def describe_deterministic(deterministic: dict[str, Any], threshold: float, high: float) -> str:

@@ -19,6 +19,7 @@ from drillid.cli.common import (
     report_option,
     reports_errors,
     speed_option,
+    start_option,
     step_option,
     string_option,
     top_drive_option,
@@ -63,6 +64,8 @@ def run_summary(string: Any, result: Any, metrics: Any, params_path: Path) -> di
         "params": str(params_path),
         "string": string.source,
         "top_drive": top_drive_summary(string, result),
+        "start": result.start,
+        "bistability": result.bistability,
     }
 
 
@@ -100,8 +103,9 @@ def _finite_range(values: Any) -> list[float]:
 
 def run_model(string_path: Path, params: Path, omega: float, duration: float, scheme: str,
               dt: float | str | None, seed: int | None = None, eta_scale: float = 1.0,
-              top_drive: tuple[str, dict[str, float]] | None = None
-              ) -> tuple[Any, Any, Any]:
+              top_drive: tuple[str, dict[str, float]] | None = None,
+              start: str = "rest", check_bistability: bool = False,
+              threshold: float = 0.5) -> tuple[Any, Any, Any]:
     """Load the string and parameters, simulate, and return (string, result, metrics).
 
     Parameters
@@ -120,6 +124,13 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
         Multiplies the standard deviation of eta (its PSD scale).
     top_drive
         ``(name, values)`` of ``--top-drive``; None keeps the string file's drive.
+    start
+        Named initial state (:data:`drillid.simulate.start.STARTS`).
+    check_bistability
+        Also run the deterministic model from rest and from steady rotation with a kick and
+        record whether they end in different regimes (``result.bistability``).
+    threshold
+        Severity threshold separating the regimes of that check.
     """
     from drillid.model.gaussian import GaussianProcess
     from drillid.model.params_io import ModelParameters
@@ -148,7 +159,14 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
             psd = type(psd).from_values({**psd.values, "scale": psd.values.get("scale", 1.0)
                                          * eta_scale})
         eta = GaussianProcess(psd, dt=0.02, duration=duration).sample(seed)
-    result = simulator.run(omega, duration, parameters.values, eta=eta)
+    result = simulator.run(omega, duration, parameters.values, eta=eta, start=start)
+    if check_bistability:
+        from drillid.simulate.start import bistability
+
+        result.bistability = bistability(
+            lambda name: simulator.run(omega, duration, parameters.values,
+                                       start=name).metrics().gamma,
+            omega, threshold).to_dict()
     if choice is not None:
         result.step_choice = choice.to_dict()
     return string, result, result.metrics()
@@ -169,6 +187,13 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
 @step_option()
 @click.option("--seed", type=int, default=None,
               help="Seed of a realization of eta (stochastic run); omit for the deterministic law.")
+@start_option("Initial state of the run.")
+@click.option("--check-bistability", is_flag=True, default=False,
+              help="Also run the deterministic model from rest and from steady rotation with "
+                   "a kick, and report whether they end in different regimes (gamma on either "
+                   "side of --threshold); needs the clamped top.")
+@click.option("--threshold", type=float, default=0.5, show_default=True,
+              help="Severity threshold on gamma separating the regimes of --check-bistability.")
 @out_file_option("Write the time series (50 Hz) to this Parquet file.")
 @json_option("Write the summary to this JSON file.")
 @report_option("Write figures (PNG) into this folder.", aliases=("--figures",))
@@ -176,14 +201,17 @@ def run_model(string_path: Path, params: Path, omega: float, duration: float, sc
 def simulate(string_path: Path, top_drive: tuple[str, dict[str, float]] | None, params: Path,
              omega: float, duration: float, scheme: str, dt: float | None, seed: int | None,
              out: Path | None, json_path: Path | None, report_dir: Path | None,
-             effect_files: tuple[Path, ...] = ()) -> None:
+             effect_files: tuple[Path, ...] = (), start: str = "rest",
+             check_bistability: bool = False, threshold: float = 0.5) -> None:
     """Simulate the string at top speed OMEGA and report the steady-state response."""
     from drillid.model.effects import load_effect_file
 
     for path in effect_files:
         load_effect_file(path)
     string, result, metrics = run_model(string_path, params, omega, duration, scheme, dt, seed,
-                                        top_drive=top_drive)
+                                        top_drive=top_drive, start=start,
+                                        check_bistability=check_bistability,
+                                        threshold=threshold)
     summary = run_summary(string, result, metrics, params)
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -224,6 +252,16 @@ def format_summary(summary: dict[str, Any]) -> str:
                      f"{torques[1]:.0f} N m")
     else:
         lines.append(f"top drive {drive['name']} (the top turns at the set speed)")
+    if summary.get("start"):
+        lines.append(f"start: {summary['start']}")
+    check = summary.get("bistability")
+    if check:
+        runs = ", ".join(f"from {name} gamma = {g:.3g}" for name, g in check["gamma"].items())
+        lines.append(("BISTABLE: " if check["bistable"] else "not bistable: ")
+                     + f"{runs} (threshold {check['threshold']:g})"
+                     + (": the regime depends on the initial state; one disturbance can move "
+                        "the bit between steady rotation and stick-slip" if check["bistable"]
+                        else ""))
     choice = summary.get("dt_choice")
     if choice:
         worst = max((abs(t["gamma_error"]) for t in choice["trials"]

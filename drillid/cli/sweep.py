@@ -14,6 +14,7 @@ from drillid.cli.common import (
     run_options,
     severity_threshold_option,
     speed_range_option,
+    start_option,
     step_option,
 )
 
@@ -54,6 +55,7 @@ def load_model(params: Path, string_path: Path,
 @click.option("--chunk", type=int, default=None,
               help="Realizations per task (default: about 8 tasks per worker, at most 25).")
 @step_option()
+@start_option("Initial state of every realization.", destination="initial")
 @click.option("--progress/--no-progress", default=True, show_default=True,
               help="Show a progress bar with the ETA.")
 @reports_errors
@@ -61,7 +63,8 @@ def sweep(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float
           duration: float, seed: int,
           omega: tuple[float, float, float | None], samples: int, steady_from: float | None,
           threshold: float, out: Path, workers: int | None, scheduler: str | None,
-          connect_timeout: float, chunk: int | None, dt: float | str, progress: bool) -> None:
+          connect_timeout: float, chunk: int | None, dt: float | str, progress: bool,
+          initial: str = "rest") -> None:
     """Estimate the statistics of the stick-slip severity over a range of top speeds.
 
     Per speed: mean severity, its 5-95 % band and P(gamma > threshold) with a Wilson interval,
@@ -86,7 +89,7 @@ def sweep(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float
     model, string = load_model(params, string_path, top_drive)
     config = SweepConfig.from_parameters(model, string, omega_grid(start, stop, step), samples,
                                          duration=duration, steady_from=steady_from,
-                                         root_seed=seed, dt=dt)
+                                         root_seed=seed, dt=dt, start=initial)
     executor = (DaskExecutor(scheduler, connect_timeout).connect() if scheduler
                 else LocalExecutor(workers))
     try:

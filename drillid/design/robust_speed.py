@@ -21,6 +21,14 @@ several intervals, possibly empty), and the lowest one. When the lowest safe spe
 bottom of the searched range, the result says so: lower speeds were not searched.
 
 Failed realizations (integrator blow-up) count as severe (conservative) and are reported.
+
+**Bistability.** Every run starts from the sampler's named state
+(:mod:`drillid.simulate.start`, ``rest`` by default). Where a stable steady rotation and a
+stick-slip cycle coexist, the realizations from one start can all miss the cycle while one
+disturbance puts the bit on it. A speed whose realizations decide *safe* is therefore also run
+deterministically from rest and from steady rotation with a kick; when the two end in different
+regimes the speed is *bistable* and is not called safe, unless ``allow_bistable`` (``--start
+steady``: the user accepts speeds that are safe only while the rotation stays steady).
 """
 
 from __future__ import annotations
@@ -39,7 +47,7 @@ from drillid.sweep.stats import wilson_interval
 
 logger = logging.getLogger(__name__)
 
-SAFE, UNSAFE, UNDECIDED = "safe", "unsafe", "undecided"
+SAFE, UNSAFE, UNDECIDED, BISTABLE = "safe", "unsafe", "undecided", "bistable"
 
 
 def one_sided_bounds(exceedances: int, trials: int, confidence: float) -> tuple[float, float]:
@@ -63,6 +71,7 @@ class SpeedDecision:
     p_low: float
     p_high: float
     state: str
+    bistability: dict | None = None
 
     def to_dict(self) -> dict:
         return dict(self.__dict__)
@@ -104,6 +113,11 @@ class RobustSpeed:
         Bisection stops when a boundary is known within this width [rad/s].
     initial_samples, batch, max_samples
         Realizations at a new speed, per added batch, and the cap per speed (the paper's 500).
+    allow_bistable
+        Call a bistable speed safe when its realizations are (the user asked for runs from
+        steady rotation, ``--start steady``); by default a bistable speed is not safe. Needs a
+        sampler with a ``bistability(omega, threshold)`` method; without one, nothing is
+        checked.
     """
 
     threshold: float = 0.5
@@ -115,6 +129,7 @@ class RobustSpeed:
     initial_samples: int = 20
     batch: int = 40
     max_samples: int = 500
+    allow_bistable: bool = False
     decisions_: dict[float, SpeedDecision] = field(default_factory=dict, init=False)
 
     def _validate(self) -> None:
@@ -165,10 +180,26 @@ class RobustSpeed:
                 n = min(n + self.batch, self.max_samples)
                 continue
             decision = SpeedDecision(omega, n, exceed, exceed / n, low, high, state)
+            if state == SAFE:
+                self._check_bistability(sampler, decision)
             self.decisions_[omega] = decision
             logger.info("Omega = %g: %d/%d severe, P in [%.3f, %.3f]: %s", omega, exceed, n,
                         low, high, state)
             return decision
+
+    def _check_bistability(self, sampler: CommonRandomSampler, decision: SpeedDecision) -> None:
+        """Mark a safe speed bistable (not safe) unless :attr:`allow_bistable`."""
+        check = getattr(sampler, "bistability", None)
+        if check is None:
+            return
+        result = check(decision.omega, self.threshold)
+        if result is None:
+            return
+        decision.bistability = result.to_dict()
+        if result.bistable:
+            logger.warning("Omega = %g rad/s is bistable: %s", decision.omega, result.describe())
+            if not self.allow_bistable:
+                decision.state = BISTABLE
 
     def fit(self, sampler: CommonRandomSampler,
             progress: Callable[[str], None] | None = None) -> RobustSpeed:
@@ -203,6 +234,8 @@ class RobustSpeed:
                     b = middle
         self.realizations_ = sampler.computed
         self.failed_realizations_ = sampler.failed
+        self.bistable_speeds_ = sorted(w for w, d in self.decisions_.items()
+                                       if d.bistability and d.bistability["bistable"])
         self._summarise()
         return self
 
@@ -283,6 +316,8 @@ class RobustSpeed:
             "risk": self.risk,
             "confidence": self.confidence,
             "omega_range": list(self.omega_range),
+            "bistable_speeds": list(getattr(self, "bistable_speeds_", [])),
+            "bistable_allowed": self.allow_bistable,
             "decisions": [self.decisions_[w].to_dict() for w in sorted(self.decisions_)],
         }
 

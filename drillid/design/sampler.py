@@ -21,6 +21,7 @@ from drillid.errors import ConfigError, DesignError
 from drillid.model.drives.system import driven_system
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
+from drillid.simulate.start import DEFAULT_START, Bistability, get_start
 from drillid.sweep.executors import Executor, SerialExecutor
 from drillid.sweep.plan import SweepConfig, Task
 
@@ -51,6 +52,9 @@ class CommonRandomSampler:
     step_speeds
         Top speeds [rad/s] the time step is checked at (the design's speed range); the step
         is chosen once, for the base parameter values, and used at every design point.
+    start
+        Initial state of every realization and of the deterministic runs
+        (:data:`drillid.simulate.start.STARTS`; default ``rest``).
     """
 
     parameters: ModelParameters
@@ -60,6 +64,7 @@ class CommonRandomSampler:
     executor: Executor | None = None
     psd_scale: float = 1.0
     step_speeds: tuple[float, ...] = (6.0, 16.5, 27.0)
+    start: str = DEFAULT_START
     _cache: dict[tuple, list[float]] = field(default_factory=dict, repr=False)
     computed: int = 0
     failed: int = 0
@@ -71,9 +76,14 @@ class CommonRandomSampler:
             raise DesignError(f"duration must be positive, got {self.duration}")
         if not (math.isfinite(self.psd_scale) and self.psd_scale > 0):
             raise DesignError(f"psd_scale must be positive, got {self.psd_scale}")
+        try:
+            self.start = get_start(self.start).name
+        except ConfigError as error:
+            raise DesignError(str(error)) from None
         if self.executor is None:
             self.executor = SerialExecutor()
         self._specs: dict[tuple, object] = {}
+        self._bistability: dict[tuple, Bistability] = {}
         self._dt: float | None = None
 
     def _config(self, values: Mapping[str, float], dt: float | str,
@@ -96,7 +106,8 @@ class CommonRandomSampler:
                 raise DesignError(f"design point {dict(drive)}: {error}") from None
         return SweepConfig(string=string, law=self.parameters.law, values=dict(values),
                            psd=psd, omegas=[1.0], samples=1, duration=self.duration,
-                           root_seed=self.root_seed, step_speeds=self.step_speeds, dt=dt)
+                           root_seed=self.root_seed, step_speeds=self.step_speeds, dt=dt,
+                           start=self.start)
 
     def _step(self) -> float:
         """The time step of every design point, checked once for the base values: a check per
@@ -142,13 +153,34 @@ class CommonRandomSampler:
             have.extend(results[j] for j in missing)
         return np.asarray(have[:n], dtype=float)
 
-    def deterministic_gamma(self, omega: float, changes: Mapping[str, float] | None = None
-                            ) -> float:
-        """Gamma of the deterministic law (eta = 0) at ``omega``."""
+    def deterministic_gamma(self, omega: float, changes: Mapping[str, float] | None = None,
+                            start: str | None = None) -> float:
+        """Gamma of the deterministic law (eta = 0) at ``omega``, from the sampler's start
+        (or ``start``)."""
         spec = self._spec(dict(changes or {}))
         from drillid.sweep.executors import worker_simulator
 
-        outcome = worker_simulator(spec).realization(float(omega), self.duration, None)
+        outcome = worker_simulator(spec).realization(float(omega), self.duration, None,
+                                                     start=start)
         if not outcome.ok:
             raise DesignError(f"the deterministic run at Omega = {omega} failed: {outcome.reason}")
         return float(outcome.gamma)
+
+    def bistability(self, omega: float, threshold: float,
+                    changes: Mapping[str, float] | None = None) -> Bistability | None:
+        """Whether the deterministic model at ``omega`` ends in different regimes from rest
+        and from steady rotation with a kick (cached; see :mod:`drillid.simulate.start`).
+
+        None when it cannot be told: the string has a top drive (no steady start), or a run
+        failed.
+        """
+        if not self.string.top_drive.clamped:
+            return None
+        key = (round(float(omega), 9), float(threshold), tuple(sorted((changes or {}).items())))
+        if key not in self._bistability:
+            spec = self._spec(dict(changes or {}))
+            from drillid.sweep.executors import worker_simulator
+
+            self._bistability[key] = worker_simulator(spec).bistability(
+                float(omega), self.duration, threshold)
+        return self._bistability[key]

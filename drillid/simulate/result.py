@@ -51,6 +51,12 @@ class SimulationResult:
     stats: dict[str, float] = field(default_factory=dict)
     #: How the step was chosen, when by accuracy (``StepChoice.to_dict()``); else None.
     step_choice: dict | None = None
+    #: The named initial state of the run (:mod:`drillid.simulate.start`); None when the
+    #: caller gave the state vector itself.
+    start: str | None = None
+    #: Whether the deterministic model ends in different regimes from rest and from steady
+    #: rotation with a kick (``Bistability.to_dict()``), when checked; else None.
+    bistability: dict | None = None
 
     def column(self, name: str) -> np.ndarray:
         return self.data[:, OUTPUT_COLUMNS.index(name)]

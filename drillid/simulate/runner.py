@@ -46,6 +46,7 @@ from drillid.simulate.schemes import (
     StepLimit,
     get_scheme,
 )
+from drillid.simulate.start import DEFAULT_START, Start, get_start
 
 __all__ = ["Simulator", "StepPlan", "run_driver", "simulate"]
 
@@ -299,8 +300,9 @@ class Simulator:
         state: np.ndarray | None = None,
         record_top: bool = True,
         output_from: float = 0.0,
+        start: str | Start = DEFAULT_START,
     ) -> SimulationResult:
-        """Simulate ``duration`` seconds from a string at rest (Eq. 10) or from ``state``.
+        """Simulate ``duration`` seconds from the named ``start`` or from ``state``.
 
         Parameters
         ----------
@@ -320,7 +322,7 @@ class Simulator:
             Values of the channels the law's effects need (``law.channels``), constants or
             arrays sampled every ``input_dt``.
         state
-            Initial modal state; default the string at rest with the top drive starting.
+            Initial state vector; default the state of ``start``.
         record_top
             False leaves the top's columns (speed, torque, motor torque) NaN and saves their
             computation (Monte Carlo work keeps only the bit's response).
@@ -328,6 +330,9 @@ class Simulator:
             Keep the output rows from the last grid time before this one [s] (the grid stays
             ``j output_dt``): a steady state needs no record of the transient, and the rows
             before it are not stored.
+        start
+            Named initial state (:data:`drillid.simulate.start.STARTS`: ``rest``, the
+            default, ``spin-up``, ``steady``, ``kicked``); ignored when ``state`` is given.
 
         Raises
         ------
@@ -345,14 +350,18 @@ class Simulator:
             raise ConfigError(f"output_from must lie in [0, duration = {duration:g}) s, got "
                               f"{output_from}")
         p = self.law.vector(params)
+        initial = get_start(start)
+        ramped = state is None and initial.ramp_s > 0
+        if ramped:
+            if top_speed is not None:
+                raise ConfigError(f"the {initial.name} start sets the top speed itself: give "
+                                  "top_speed or the start, not both")
+            top_speed = initial.top_speed(omega, duration, input_dt)
         inputs, in_dt = input_table(self.law, omega, duration, eta, top_speed, channels,
                                     input_dt)
         x0 = np.zeros(self.kernels.n_state)
-        model = self.string.reduced
-        if state is None and self.driven is not None:
-            x0[:] = self.driven.initial_state(float(inputs[0, 1]), model)
-        elif state is None:
-            x0[: 2 * model.modes] = model.initial_state(float(inputs[0, 1]))
+        if state is None:
+            x0[:] = initial.state(self, omega, params, inputs)
         else:
             state = np.asarray(state, dtype=float)
             if state.shape != x0.shape:
@@ -384,12 +393,13 @@ class Simulator:
         self._raise_for_status(status, stats, plan)
         # The nominal speed is the set speed's mean (column 5 is the top's own speed, which
         # a drive lets deviate from it; without the top's columns, the input rows' mean).
-        mean_omega = (float(np.mean(out[:, 5])) if top_speed is not None and
+        mean_omega = (float(omega) if ramped else
+                      float(np.mean(out[:, 5])) if top_speed is not None and
                       self.driven is None and record_top else
                       float(np.mean(inputs[:, 1])) if top_speed is not None else float(omega))
         return SimulationResult(
             data=out, omega=mean_omega, scheme=self.scheme_name, dt_s=self.dt, wall_s=wall,
-            backend="compiled", stats=stats,
+            backend="compiled", stats=stats, start=initial.name if state is None else None,
         )
 
     def _integrate(self, plan: StepPlan) -> LoopOutput:

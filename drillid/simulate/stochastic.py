@@ -44,6 +44,7 @@ from drillid.model.string import StringDescription
 from drillid.simulate.metrics import STICK_THRESHOLD_RAD_S, ResponseMetrics
 from drillid.simulate.result import SimulationResult
 from drillid.simulate.runner import Simulator
+from drillid.simulate.start import DEFAULT_START, Bistability, bistability, get_start
 
 logger = logging.getLogger(__name__)
 
@@ -140,6 +141,8 @@ class StochasticSimulator:
         Bit speed below which the bit counts as stuck [rad/s].
     simulator
         An existing :class:`Simulator` to reuse (its string and law win over the arguments).
+    start
+        Initial state of every run (:data:`drillid.simulate.start.STARTS`; default ``rest``).
     """
 
     def __init__(
@@ -157,6 +160,7 @@ class StochasticSimulator:
         steady_from: float | None = None,
         stick_threshold: float = STICK_THRESHOLD_RAD_S,
         simulator: Simulator | None = None,
+        start: str = DEFAULT_START,
     ) -> None:
         if psd is not None and not isinstance(psd, PSDModel):
             raise ConfigError(f"psd must be a drillid PSDModel or None, got {type(psd).__name__}")
@@ -173,6 +177,7 @@ class StochasticSimulator:
         self.input_dt = float(input_dt)
         self.steady_from = steady_from
         self.stick_threshold = float(stick_threshold)
+        self.start = get_start(start).name
         self._processes: dict[float, GaussianProcess] = {}
 
     # ------------------------------------------------------------------ eta
@@ -192,15 +197,16 @@ class StochasticSimulator:
 
     # ------------------------------------------------------------------ runs
     def run(self, omega: float, duration: float, seed: SeedLike | None, *,
-            record_top: bool = True) -> SimulationResult:
+            record_top: bool = True, start: str | None = None) -> SimulationResult:
         """Simulate one realization (``seed=None``: the deterministic law, eta = 0).
 
-        ``record_top=False`` leaves the top's columns NaN (see :meth:`Simulator.run`).
+        ``record_top=False`` leaves the top's columns NaN (see :meth:`Simulator.run`);
+        ``start`` overrides this simulator's initial state.
         Raises :class:`IntegratorBlowUpError` or :class:`SimulationError` like the runner.
         """
         eta = None if seed is None or self.psd is None else self.eta(duration, seed)
         return self.simulator.run(omega, duration, self.values, eta=eta, input_dt=self.input_dt,
-                                  record_top=record_top)
+                                  record_top=record_top, start=start or self.start)
 
     def metrics(self, result: SimulationResult, window_start: float | None = None
                 ) -> ResponseMetrics:
@@ -209,14 +215,26 @@ class StochasticSimulator:
         start = self.steady_from if window_start is None else window_start
         return result.metrics(steady_from=start, stick_threshold=self.stick_threshold)
 
+    def bistability(self, omega: float, duration: float, threshold: float = 0.5
+                    ) -> Bistability:
+        """Whether the deterministic model at ``omega`` ends in different regimes from rest
+        and from steady rotation with a kick (:func:`drillid.simulate.start.bistability`)."""
+        return bistability(
+            lambda name: self.realization(omega, duration, None, start=name).gamma,
+            omega, threshold)
+
     def window_start(self, duration: float) -> float:
         """Start of the steady-state window of a run of ``duration`` seconds [s]."""
         return 0.5 * float(duration) if self.steady_from is None else float(self.steady_from)
 
-    def realization(self, omega: float, duration: float, seed: SeedLike | None
-                    ) -> RealizationOutcome:
-        """Summary of one realization; integration failures are returned, not raised."""
+    def realization(self, omega: float, duration: float, seed: SeedLike | None,
+                    start: str | None = None) -> RealizationOutcome:
+        """Summary of one realization; integration failures are returned, not raised.
+
+        ``start`` overrides this simulator's initial state (:attr:`start`).
+        """
         eta = None if seed is None or self.psd is None else self.eta(duration, seed)
+        initial = start
         start = self.window_start(duration)
         try:
             # Only the bit's response in the steady-state window is summarised: the top's
@@ -224,7 +242,8 @@ class StochasticSimulator:
             # of a 2000-s run, less memory traffic per worker).
             result = self.simulator.run(omega, duration, self.values, eta=eta,
                                         input_dt=self.input_dt, record_top=False,
-                                        output_from=start if 0 < start < duration else 0.0)
+                                        output_from=start if 0 < start < duration else 0.0,
+                                        start=initial or self.start)
         except IntegratorBlowUpError as error:
             logger.warning("realization at Omega = %g rad/s blew up: %s", omega, error)
             return RealizationOutcome(omega=float(omega), status=STATUS_BLOWUP, reason=str(error))

@@ -41,6 +41,7 @@ from drillid.simulate.convergence import (
     resolve_step,
 )
 from drillid.simulate.metrics import STICK_THRESHOLD_RAD_S
+from drillid.simulate.start import DEFAULT_START, get_start
 from drillid.simulate.stochastic import MONTE_CARLO_MAX_ITER, StochasticSimulator
 
 __all__ = ["SweepConfig", "Task", "omega_grid", "seed_label", "make_tasks"]
@@ -104,6 +105,9 @@ class SweepConfig:
         Speeds [rad/s] the step is checked at; default the grid's ends and middle.
     source
         Where the parameters came from (recorded, not hashed).
+    start
+        Initial state of every realization (:data:`drillid.simulate.start.STARTS`; default
+        ``rest``, the string at rest when the top starts, Eq. 10).
     """
 
     string: StringDescription
@@ -124,8 +128,13 @@ class SweepConfig:
     source: dict[str, Any] = field(default_factory=dict)
     step_speeds: Sequence[float] | None = None
     step_choice: StepChoice | None = field(default=None, compare=False)
+    start: str = DEFAULT_START
 
     def __post_init__(self) -> None:
+        try:
+            self.start = get_start(self.start).name
+        except ConfigError as error:
+            raise SweepError(str(error)) from None
         self.values = self.law.parameters.resolve(self.values)
         omegas = [float(w) for w in self.omegas]
         if not omegas:
@@ -186,7 +195,7 @@ class SweepConfig:
     # ------------------------------------------------------------------ identity
     def identity(self) -> dict[str, Any]:
         """The JSON-ready description whose hash guards a results folder."""
-        return {
+        identity = {
             "drillid_version": __version__,
             "string": self.string.structure_key(),
             "law": {"effects": self.law.effect_names,
@@ -203,6 +212,11 @@ class SweepConfig:
             "input_dt_s": float(self.input_dt),
             "max_iter": int(self.max_iter),
         }
+        # Only another start enters the identity, so the folders of runs from rest keep the
+        # hash they had before starts were named.
+        if self.start != DEFAULT_START:
+            identity["start"] = self.start
+        return identity
 
     @property
     def window_start(self) -> float:
@@ -228,6 +242,7 @@ class SweepConfig:
             steady_from=self.window_start, stick_threshold=float(self.stick_threshold),
             scheme=self.scheme, dt=self.dt, output_dt=float(self.output_dt),
             input_dt=float(self.input_dt), max_iter=int(self.max_iter), key=self.config_hash(),
+            start=self.start,
         )
 
     def items(self) -> Iterator[tuple[int, int]]:
@@ -256,13 +271,14 @@ class SimulationSpec:
     input_dt: float
     max_iter: int
     key: str
+    start: str = DEFAULT_START
 
     def build(self) -> StochasticSimulator:
         return StochasticSimulator(
             self.string, self.law, self.values, psd_from_dict(self.psd), scheme=self.scheme,
             dt=self.dt, output_dt=self.output_dt, max_iter=self.max_iter,
             input_dt=self.input_dt, steady_from=self.steady_from,
-            stick_threshold=self.stick_threshold,
+            stick_threshold=self.stick_threshold, start=self.start,
         )
 
 

@@ -38,14 +38,14 @@ RENAMED = [
 ]
 #: Options every command that has the thing spells the same way.
 VOCABULARY = {
-    "simulate": ["--string", "--params", "--omega", "--out", "--json", "--report"],
+    "simulate": ["--string", "--params", "--omega", "--start", "--out", "--json", "--report"],
     "calibrate": ["--string", "--out", "--json", "--report"],
     "compare": ["--string", "--params", "--json", "--report"],
     "diagnose": ["--string", "--params", "--json", "--report"],
     "demo": ["--omega", "--report"],
     "stochastic": ["--string", "--params", "--omega", "--report"],
-    "sweep": ["--string", "--params", "--omega", "--out"],
-    "robust-speed": ["--string", "--params", "--omega", "--json", "--report"],
+    "sweep": ["--string", "--params", "--omega", "--start", "--out"],
+    "robust-speed": ["--string", "--params", "--omega", "--start", "--json", "--report"],
     "robust-design": ["--string", "--params", "--omega", "--json", "--report"],
     "synth": ["--omega", "--out"],
     "validate": ["--string", "--params", "--out"],

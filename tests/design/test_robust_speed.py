@@ -184,3 +184,40 @@ def test_cli_bad_input_and_empty_answer(tmp_path):
     payload = json.loads(out.read_text())
     assert payload["omega_star"] is None and payload["safe_intervals"] == []
     assert (tmp_path / "risk_curve.png").exists()
+
+
+class BistableSampler(KnownRiskSampler):
+    """A known risk curve plus a bistable band: the realizations are safe there, but the
+    deterministic model ends in stick-slip from rest and in steady rotation after a kick."""
+
+    def __init__(self, probability, band):
+        super().__init__(probability)
+        self.band = band
+        self.checked: list[float] = []
+
+    def bistability(self, omega, threshold):
+        from drillid.simulate.start import Bistability
+
+        self.checked.append(omega)
+        inside = self.band[0] <= omega <= self.band[1]
+        return Bistability(omega, threshold, {"rest": 1.0 if inside else 0.0, "kicked": 0.0})
+
+
+@pytest.mark.parametrize("allow", [False, True])
+def test_a_bistable_speed_is_not_safe_unless_allowed(allow):
+    # Risk falls at 20.5 rad/s, but 20.5-24 rad/s is bistable.
+    sampler = BistableSampler(falling, band=(20.5, 24.0))
+    search = RobustSpeed(omega_range=(6, 27), resolution=0.125, allow_bistable=allow)
+    search.fit(sampler)
+    # Only speeds whose realizations were safe are checked.
+    assert sampler.checked and min(sampler.checked) > 20.5
+    assert search.bistable_speeds_ and all(20.5 <= w <= 24 for w in search.bistable_speeds_)
+    states = {d.state for d in search.decisions_.values() if 20.5 <= d.omega <= 24}
+    if allow:
+        assert search.omega_star_ < 23 and "bistable" not in states
+    else:
+        assert 24 < search.omega_star_ <= 24.25 and "safe" not in states
+        assert search.status_ == "found" and search.omega_star_low_ >= 24 - 1e-9
+    document = search.to_dict()
+    assert document["bistable_allowed"] is allow
+    assert document["bistable_speeds"] == search.bistable_speeds_
