@@ -131,6 +131,7 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
         result = search.to_dict(deterministic_threshold=deterministic["falls_below_at"])
         result["deterministic"] = deterministic
         result["start"] = start
+        result["deterministic_start"] = sampler.deterministic_start
         robustness = []
         for scale in scales:
             scaled, _ = _sampler(params, string_path, duration, seed, 1, None, psd_scale=scale,
@@ -158,7 +159,7 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
     click.echo(f"realizations: {result['realizations']} (against {result['grid_realizations']} "
                f"for {result['grid_description']})")
     click.echo(describe_deterministic(deterministic, threshold, high)
-               + f" (runs from {start})")
+               + f" (deterministic runs from {result['deterministic_start']})")
     line = describe_bistable(result)
     if line:
         click.echo(line)

@@ -77,9 +77,14 @@ class CommonRandomSampler:
         if not (math.isfinite(self.psd_scale) and self.psd_scale > 0):
             raise DesignError(f"psd_scale must be positive, got {self.psd_scale}")
         try:
-            self.start = get_start(self.start).name
+            start = get_start(self.start)
         except ConfigError as error:
             raise DesignError(str(error)) from None
+        if start.steady and not self.string.top_drive.clamped:
+            raise DesignError(f"--start {start.name} needs the clamped top; the string's "
+                              f"{self.string.top_drive.name!r} top drive starts from rest or "
+                              "spin-up only")
+        self.start = start.name
         if self.executor is None:
             self.executor = SerialExecutor()
         self._specs: dict[tuple, object] = {}
@@ -155,16 +160,22 @@ class CommonRandomSampler:
 
     def deterministic_gamma(self, omega: float, changes: Mapping[str, float] | None = None,
                             start: str | None = None) -> float:
-        """Gamma of the deterministic law (eta = 0) at ``omega``, from the sampler's start
-        (or ``start``)."""
+        """Gamma of the deterministic law (eta = 0) at ``omega``, from ``start`` (default
+        :attr:`deterministic_start`)."""
         spec = self._spec(dict(changes or {}))
         from drillid.sweep.executors import worker_simulator
 
         outcome = worker_simulator(spec).realization(float(omega), self.duration, None,
-                                                     start=start)
+                                                     start=start or self.deterministic_start)
         if not outcome.ok:
             raise DesignError(f"the deterministic run at Omega = {omega} failed: {outcome.reason}")
         return float(outcome.gamma)
+
+    @property
+    def deterministic_start(self) -> str:
+        """The start of the deterministic runs standing for the realizations' (``kicked`` for
+        ``steady``: :attr:`drillid.simulate.start.Start.deterministic`)."""
+        return get_start(self.start).deterministic
 
     def bistability(self, omega: float, threshold: float,
                     changes: Mapping[str, float] | None = None) -> Bistability | None:

@@ -341,6 +341,9 @@ class Simulator:
             torque; the message names the step.
         SimulationError
             When the implicit torque equation does not converge in some step.
+        ConfigError
+            For bad settings: an unknown ``start``, ``steady`` or ``kicked`` with a top drive,
+            ``spin-up`` together with ``top_speed``.
         """
         if not (math.isfinite(omega) and omega > 0):
             raise ConfigError(f"top speed omega must be a positive number of rad/s, got {omega}")

@@ -15,7 +15,9 @@ starts. Every run of drillid (``simulate``, the sweep, the deterministic thresho
     law's torque at Omega (``q_i = phi_i T(Omega) / omega_i^2``, ``q' = 0``).
 ``kicked``
     Steady rotation plus a kick: the bit's speed lowered by :data:`KICK_FRACTION` of Omega (a
-    disturbance). A run from here ends in steady rotation where that is stable.
+    disturbance). A run from here ends in steady rotation where that is stable. Deterministic
+    runs standing for ``steady`` (the deterministic threshold) start here: without eta nothing
+    would move the bit off an exact equilibrium, even an unstable one.
 
 :func:`bistability` runs the deterministic model from ``rest`` and from ``kicked`` and reports a
 speed as bistable when the two runs end in different regimes (gamma on either side of the
@@ -87,6 +89,13 @@ class Start:
     steady: bool = False
     kick: float = 0.0
     ramp_s: float = 0.0
+
+    @property
+    def deterministic(self) -> str:
+        """The start of a run without eta standing for this one: ``kicked`` for ``steady``
+        (without a disturbance the deterministic model never leaves an exact equilibrium,
+        stable or not), the start itself otherwise."""
+        return "kicked" if self.steady and not self.kick else self.name
 
     def top_speed(self, omega: float, duration: float, input_dt: float) -> np.ndarray | None:
         """The set speed in time for a ramped start (None: constant ``omega``)."""

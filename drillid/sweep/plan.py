@@ -132,9 +132,14 @@ class SweepConfig:
 
     def __post_init__(self) -> None:
         try:
-            self.start = get_start(self.start).name
+            start = get_start(self.start)
         except ConfigError as error:
             raise SweepError(str(error)) from None
+        if start.steady and not self.string.top_drive.clamped:
+            raise SweepError(f"--start {start.name} needs the clamped top; the string's "
+                             f"{self.string.top_drive.name!r} top drive starts from rest or "
+                             "spin-up only")
+        self.start = start.name
         self.values = self.law.parameters.resolve(self.values)
         omegas = [float(w) for w in self.omegas]
         if not omegas:

@@ -17,6 +17,7 @@ section data (not from drillid's modal reduction):
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import time
@@ -97,13 +98,21 @@ def slip_returns(omega: float) -> bool:
     def back_on_creep(_t: float, x: np.ndarray) -> float:
         return x[1] - peak
 
+    def lowest_speed(t: float, x: np.ndarray) -> float:
+        return rhs(t, x)[1]
+
+    # The slip ends at the first minimum of the bit's speed: on the creep branch (a cycle), or
+    # above it, on its way to steady rotation.
     back_on_creep.terminal, back_on_creep.direction = True, -1
-    solution = scipy.integrate.solve_ivp(rhs, (0.0, 300.0), [twist, peak + 1e-6],
-                                         events=back_on_creep, rtol=1e-9, atol=1e-9,
-                                         max_step=0.05)
+    lowest_speed.terminal, lowest_speed.direction = True, 1
+    # Wound 1e-3 rad past the balance (1.5 N m, 0.02 % of the peak) so that the slip begins.
+    solution = scipy.integrate.solve_ivp(rhs, (0.0, 300.0), [twist - 1e-3, peak + 1e-6],
+                                         events=(back_on_creep, lowest_speed), rtol=1e-9,
+                                         atol=1e-9, max_step=0.05)
     return solution.t_events[0].size > 0
 
 
+@functools.cache
 def cycle_limit(low: float, high: float) -> float:
     """The largest speed with a stick-slip cycle, by bisection on :func:`slip_returns`."""
     assert slip_returns(low) and not slip_returns(high)
@@ -173,22 +182,19 @@ def test_steady_start_needs_the_clamped_top():
     simulator = Simulator(string, BitRockLaw.named("paper"))
     with pytest.raises(ConfigError, match="clamped top"):
         simulator.run(25.0, 10.0, LAW_VALUES, start="steady")
+    from drillid.design.sampler import CommonRandomSampler
+    from drillid.errors import DesignError
+    from drillid.sweep.plan import SweepConfig
+
+    model = ModelParameters.paper()
+    with pytest.raises(SweepError, match="clamped top"):
+        SweepConfig.from_parameters(model, string, [20.0], 1, dt=None, start="kicked")
+    with pytest.raises(DesignError, match="clamped top"):
+        CommonRandomSampler(model, string, start="steady")
+    # From rest and spinning up the drive is fine.
+    assert simulator.run(25.0, 10.0, LAW_VALUES, start="spin-up").start == "spin-up"
 
 
-def test_bistable_inside_the_theory_range_only(stochastic):
-    """Fast tier: bistable in the middle of the theory's range, not 1.5 rad/s below its lower
-    end (both runs stick-slip) nor 1 rad/s above its upper end (both runs steady)."""
-    omega_h = hopf_speed()
-    omega_c = cycle_limit(omega_h, 40.0)
-    below = stochastic.bistability(omega_h - 1.5, 2000.0, 0.5)
-    inside = stochastic.bistability(0.5 * (omega_h + omega_c), 2000.0, 0.5)
-    above = stochastic.bistability(omega_c + 1.0, 2000.0, 0.5)
-    assert not below.bistable and min(below.gamma.values()) > 0.5
-    assert inside.bistable and inside.gamma["rest"] > 0.5 > inside.gamma["kicked"]
-    assert not above.bistable and max(above.gamma.values()) < 0.5
-
-
-@pytest.mark.slow
 def test_bistable_range_matches_the_theory(stochastic):
     """Detected bistable speeds (rest and a kicked steady rotation end in different regimes)
     span the theory's range [Omega_H, Omega_c]; outside it both runs agree."""
@@ -259,6 +265,11 @@ def test_robust_speed_does_not_call_a_bistable_speed_safe(tmp_path):
     accepted = json.loads((tmp_path / "steady.json").read_text())
     assert accepted["bistable_allowed"] and accepted["bistable_speeds"]
     assert abs(accepted["omega_star"] - omega_h) <= 1.0, (accepted["omega_star"], omega_h)
+    # The deterministic runs standing for steady rotation are kicked: from an exact
+    # equilibrium nothing would move the bit, and gamma would be 0 below Omega_H too.
+    assert accepted["deterministic_start"] == "kicked"
+    falls = accepted["deterministic"]["falls_below_at"]
+    assert abs(falls - omega_h) <= 1.0, (falls, omega_h)
 
 
 def test_robust_speed_reads_the_parameter_files_string_table(tmp_path):
@@ -272,3 +283,17 @@ def test_robust_speed_reads_the_parameter_files_string_table(tmp_path):
     sampler, executor = _sampler(params_path, string_path, 100.0, 0, 1, None)
     executor.close()
     assert sampler.string.damping_ratios == (0.07,)
+
+
+def test_a_sweep_from_another_start_has_its_own_hash():
+    """Runs from rest keep the configuration hash they had before starts were named; another
+    start is part of the identity (its own results folder) and reaches the workers."""
+    from drillid.sweep.plan import SweepConfig
+
+    model = ModelParameters.paper()
+    rest = SweepConfig.from_parameters(model, one_dof_string(), [20.0], 1, dt=None)
+    steady = SweepConfig.from_parameters(model, one_dof_string(), [20.0], 1, dt=None,
+                                         start="steady")
+    assert "start" not in rest.identity() and steady.identity()["start"] == "steady"
+    assert rest.config_hash() != steady.config_hash()
+    assert steady.simulation_spec().build().start == "steady"
