@@ -35,14 +35,23 @@ import logging
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from drillid.errors import ConfigError
+from drillid.model.law import BitRockLaw
+from drillid.model.string import StringDescription
 
-if TYPE_CHECKING:  # pragma: no cover - typing only
-    from drillid.simulate.runner import Simulator
+
+class SimulatorLike(Protocol):
+    """What a start needs of :class:`drillid.simulate.runner.Simulator` (named here, not
+    imported: the runner imports this module)."""
+
+    string: StringDescription
+    law: BitRockLaw
+    driven: Any
+    kernels: Any
 
 logger = logging.getLogger(__name__)
 
@@ -104,7 +113,7 @@ class Start:
         t = np.arange(int(math.ceil(duration / input_dt + 1e-9)) + 1) * input_dt
         return float(omega) * np.minimum(t / self.ramp_s, 1.0)
 
-    def state(self, simulator: Simulator, omega: float, params: Mapping[str, float] | None,
+    def state(self, simulator: SimulatorLike, omega: float, params: Mapping[str, float] | None,
               inputs: np.ndarray) -> np.ndarray:
         """The initial state vector of ``simulator`` for this start at top speed ``omega``.
 

@@ -226,17 +226,33 @@ def test_bistable_range_matches_the_theory(stochastic):
           f"in {time.perf_counter() - started:.1f} s")
 
 
+EXAMPLE_STRING = ROOT / "docs" / "examples" / "one_dof_string.toml"
+EXAMPLE_LAW = ROOT / "docs" / "examples" / "stribeck_law.toml"
+
+
 def _write_case(folder: Path) -> tuple[Path, Path]:
-    """The one-DOF string and the Stribeck law as the files a user would give."""
-    string_path = folder / "one_dof.toml"
-    string_path.write_text(
-        'name = "one-DOF Stribeck string"\n[[sections]]\n'
-        + "".join(f"{key} = {json.dumps(value)}\n" for key, value in PIPE.items())
-        + "elements = 1\n[mesh]\nelements = 1\n"
-        f"[modes]\ncount = 1\ndamping_ratios = [{ZETA}]\n[bit]\ninertia_kg_m2 = {BIT_INERTIA}\n")
-    paper = ModelParameters.read(ROOT / "calibration" / "paper.toml")
-    params_path = paper.with_values(LAW_VALUES).write(folder / "stribeck.toml")
+    """The one-DOF string and the Stribeck law as the files a user would give (copies of the
+    examples in docs/examples, checked against this test's constants below)."""
+    string_path, params_path = folder / "one_dof.toml", folder / "stribeck.toml"
+    string_path.write_text(EXAMPLE_STRING.read_text())
+    params_path.write_text(EXAMPLE_LAW.read_text())
     return string_path, params_path
+
+
+def test_the_documented_example_is_this_tests_case():
+    """docs/stochastic.md quotes commands on docs/examples: they describe the string and law
+    the theory here is derived for (read with tomllib, not through drillid)."""
+    import tomllib
+
+    string = tomllib.loads(EXAMPLE_STRING.read_text())
+    section = {key: value for key, value in string["sections"][0].items() if key != "elements"}
+    assert section == PIPE and len(string["sections"]) == 1
+    assert string["mesh"]["elements"] == 1 and string["modes"]["count"] == 1
+    assert string["modes"]["damping_ratios"] == [ZETA]
+    assert string["bit"]["inertia_kg_m2"] == BIT_INERTIA
+    law = tomllib.loads(EXAMPLE_LAW.read_text())["law"]
+    assert law["effects"] == ["hysteresis"]
+    assert {name: entry["value"] for name, entry in law["parameters"].items()} == LAW_VALUES
 
 
 @pytest.mark.slow
