@@ -16,6 +16,7 @@ path: an installed drillid lives in site-packages, far from any clone.
 from __future__ import annotations
 
 import functools
+import math
 import os
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -37,7 +38,7 @@ __all__ = [
     "renamed_option", "report_option", "reports_errors", "run_options",
     "severity_threshold_option", "smoothing_option",
     "speed_option", "speed_range_option", "string_option", "top_drive_option", "write_json",
-    "apply_top_drive",
+    "apply_top_drive", "check_steady_window", "format_seconds",
 ]
 
 DEFAULT_STRING = resource_path(FIELD_STRING)
@@ -410,6 +411,65 @@ def apply_top_drive(string: Any, top_drive: tuple[str, dict[str, float]] | None)
         return string
     name, values = top_drive
     return string.with_top_drive(name, **values)
+
+
+#: Fewest periods of the string's first torsional mode the steady-state window must span: a
+#: shorter window holds no complete oscillation, and its gamma measures the start-up transient.
+MIN_WINDOW_PERIODS = 1.0
+
+
+def check_steady_window(string: Any, duration: float, steady_from: float | None = None, *,
+                        steady_option: str = "--steady-from") -> None:
+    """Refuse a run too short for a steady state, before anything long starts.
+
+    The steady-state window runs from ``steady_from`` (default: half the run) to ``duration``;
+    it must span at least :data:`MIN_WINDOW_PERIODS` periods of the string's first torsional
+    mode (7.6 s for the shipped field string).
+
+    Parameters
+    ----------
+    string
+        The :class:`~drillid.model.string.StringDescription` the runs simulate.
+    duration
+        Length of each run [s] (``--duration``).
+    steady_from
+        Start of the steady-state window [s]; None: the second half of each run.
+    steady_option
+        The option that sets ``steady_from``, named in the message.
+
+    Raises
+    ------
+    ConfigError
+        Naming the window, the period and the shortest ``--duration`` that has a window.
+    """
+    frequency = float(string.reduced.all_frequencies_hz[0])
+    period = 1.0 / frequency
+    start = 0.5 * duration if steady_from is None else float(steady_from)
+    window = duration - start
+    needed = MIN_WINDOW_PERIODS * period
+    if window >= needed:
+        return
+    shortest = needed / 0.5 if steady_from is None else start + needed
+    shortest = float(math.ceil(shortest))
+    where = (f"its second half, {start:g}-{duration:g} s" if steady_from is None
+             else f"{start:g}-{duration:g} s from {steady_option}")
+    raise ConfigError(
+        f"--duration {duration:g} s is too short: the steady-state window ({where}) lasts "
+        f"{window:g} s, shorter than one period of the string's first torsional mode "
+        f"({period:.1f} s, {frequency:.3f} Hz), so gamma would measure the start-up transient. "
+        f"Give --duration {shortest:g} or more (the paper's runs: 2000 s)")
+
+
+def format_seconds(seconds: float) -> str:
+    """A duration for people: ``'45 s'``, ``'12 min'``, ``'2 h 05 min'``, ``'3.5 days'``."""
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    if seconds < 3 * 86400:
+        hours, rest = divmod(round(seconds / 60), 60)
+        return f"{hours} h {rest:02d} min"
+    return f"{seconds / 86400:.1f} days"
 
 
 def run_options(duration_help: str = "Length of each run [s].") -> Callable:

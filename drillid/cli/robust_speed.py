@@ -11,6 +11,7 @@ from click.core import ParameterSource
 
 from drillid.cli.common import (
     apply_top_drive,
+    check_steady_window,
     executor_options,
     json_option,
     out_file_option,
@@ -43,6 +44,7 @@ def _sampler(params: Path, string_path: Path, duration: float, seed: int,
 
     parameters = ModelParameters.read(params)
     string = apply_top_drive(StringDescription.from_toml(string_path), top_drive)
+    check_steady_window(string, duration)
     executor = SerialExecutor() if workers == 1 and not scheduler else make_executor(
         workers, scheduler)
     return CommonRandomSampler(parameters, string, duration=duration, root_seed=seed,

@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from drillid.cli.common import (
+    check_steady_window,
     report_option,
     reports_errors,
     run_options,
@@ -40,6 +41,7 @@ def stochastic(params: Path, string_path: Path, top_drive: tuple[str, dict[str, 
     from drillid.simulate.stochastic import StochasticSimulator, stick_slip_statistics
 
     model, string = load_model(params, string_path, top_drive)
+    check_steady_window(string, duration)
     if model.psd is None:
         raise ConfigError(f"{params} has no [psd] table: the stochastic model needs the PSD of "
                           "eta (see calibration/paper.toml)")

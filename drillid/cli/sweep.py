@@ -9,13 +9,20 @@ import click
 
 from drillid.cli.common import (
     apply_top_drive,
+    check_steady_window,
     executor_options,
+    format_seconds,
     reports_errors,
     run_options,
     severity_threshold_option,
     speed_range_option,
     step_option,
 )
+
+#: A sweep estimated to take longer than this [s] says so before it starts.
+LONG_RUN_S = 60.0
+#: Longest run timed for the estimate [s]; longer runs are timed on this length and scaled.
+PROBE_DURATION_S = 5000.0
 
 
 def load_model(params: Path, string_path: Path,
@@ -35,6 +42,49 @@ def load_model(params: Path, string_path: Path,
     model = ModelParameters.read(params)
     string = apply_top_drive(StringDescription.from_toml(string_path), top_drive)
     return model, model.apply_to_string(string)
+
+
+def estimate_seconds(config: Any, realizations: int, workers: int) -> tuple[float, float]:
+    """Wall time of ``realizations`` runs of ``config`` on ``workers`` workers, by timing one.
+
+    Two realizations (at the grid's middle speed, their full duration up to
+    :data:`PROBE_DURATION_S`, scaled beyond) are run in this process after a warm-up that
+    loads the compiled kernels, and the faster counts; nothing is stored.
+
+    Parameters
+    ----------
+    config
+        The :class:`~drillid.sweep.plan.SweepConfig` (its step already chosen).
+    realizations
+        Realizations still to run.
+    workers
+        Workers sharing them.
+
+    Returns
+    -------
+    tuple of float
+        (the estimate [s], the measured time of one realization [s]).
+    """
+    import dataclasses
+    import time
+
+    from drillid.model.gaussian import realization_seed
+
+    spec = config.simulation_spec()
+    probe = min(float(config.duration), PROBE_DURATION_S)
+    scale = float(config.duration) / probe
+    if scale > 1.0:
+        spec = dataclasses.replace(spec, duration=probe, steady_from=spec.steady_from / scale)
+    simulator = spec.build()
+    omega = config.omegas[len(config.omegas) // 2]
+    simulator.simulator.run(omega, min(probe, 1.0), simulator.values)  # loads the kernels
+    times = []
+    for sample in range(2):  # the faster of two: the less disturbed by other processes
+        started = time.perf_counter()
+        simulator.realization(omega, probe, realization_seed(config.root_seed, 0, sample))
+        times.append(time.perf_counter() - started)
+    each = min(times) * scale
+    return realizations * each / max(workers, 1), each
 
 
 @click.command()
@@ -69,6 +119,10 @@ def sweep(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float
     OUT/results (Parquet, one row per realization); rerunning the same command resumes an
     interrupted sweep. Writes OUT/summary.json, OUT/summary.csv, OUT/envelope.png and
     OUT/convergence.png.
+
+    Checked before it starts: --duration must leave a steady-state window of at least one
+    period of the string's first torsional mode, and a sweep expected to take over a minute
+    prints its estimated time. Ctrl-C stops it at once, keeping what is stored.
     """
     from drillid.errors import SweepError
     from drillid.plots.stochastic import plot_convergence, plot_envelope
@@ -84,11 +138,13 @@ def sweep(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float
         raise click.UsageError("--workers sets the local pool; with --scheduler the cluster's "
                                "workers are used: give one or the other")
     model, string = load_model(params, string_path, top_drive)
+    check_steady_window(string, duration, steady_from)
     config = SweepConfig.from_parameters(model, string, omega_grid(start, stop, step), samples,
                                          duration=duration, steady_from=steady_from,
                                          root_seed=seed, dt=dt)
     executor = (DaskExecutor(scheduler, connect_timeout).connect() if scheduler
                 else LocalExecutor(workers))
+    _announce(config, out, int(getattr(executor, "workers", 1)))
     try:
         outcome = run_sweep(config, out, executor, threshold=threshold, chunk=chunk,
                             progress=progress)
@@ -111,3 +167,22 @@ def sweep(params: Path, string_path: Path, top_drive: tuple[str, dict[str, float
                + (f"{speed['speed']:.2f} rad/s" if speed["speed"] is not None
                   else f"none ({speed['note']})"))
     click.echo(f"wrote {out / 'summary.json'}, {out / 'envelope.png'}")
+
+
+def _announce(config: Any, out: Path, workers: int) -> None:
+    """Print (on stderr) how long the sweep is expected to take, when that is long."""
+    from drillid.sweep.store import CONFIG_FILE, ResultStore
+
+    total = config.samples * len(config.omegas)
+    stored = len(ResultStore(out).done()) if (out / CONFIG_FILE).is_file() else 0
+    remaining = max(total - stored, 0)
+    if remaining == 0:
+        return
+    seconds, each = estimate_seconds(config, remaining, workers)
+    if seconds < LONG_RUN_S:
+        return
+    resumed = f" ({stored:,} already stored)" if stored else ""
+    click.echo(f"estimated {format_seconds(seconds)}: {remaining:,} realizations{resumed} of "
+               f"{config.duration:g} s, {each * 1e3:.0f} ms each, on {workers} worker"
+               f"{'s' if workers != 1 else ''}. Results are stored as they arrive: Ctrl-C "
+               f"stops, and the same command resumes", err=True)

@@ -20,12 +20,14 @@ import gc
 import logging
 import multiprocessing
 import os
+import signal
 import socket
 import threading
 import time
 from collections.abc import Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, CancelledError, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from typing import Any, Protocol
 
 from drillid.errors import DrillidError, SweepError
@@ -118,8 +120,30 @@ def _settle_heap() -> None:
     gc.freeze()
 
 
+@contextmanager
+def _interrupts_ignored() -> Iterator[None]:
+    """Ignore Ctrl-C (SIGINT) while worker processes are started, so that they inherit it.
+
+    The terminal sends Ctrl-C to every process of the foreground group, the pool's workers
+    included: a worker interrupted in its imports printed a traceback, one interrupted between
+    tasks broke the pool, and the shutdown then hung on the next Ctrl-C (and left the pool's
+    semaphores leaked). The main process alone handles the interrupt; it stops the workers in
+    :meth:`LocalExecutor.close`. Outside the main thread signals cannot be set: a no-op.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _initialize_worker(spec: SimulationSpec) -> None:
-    """Pool initializer: build the simulator (and load its compiled kernels) up front."""
+    """Pool initializer: ignore Ctrl-C (the main process handles it), build the simulator (and
+    load its compiled kernels) up front."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     worker_simulator(spec).simulator.compiled  # noqa: B018 - loads the shared library
     _settle_heap()
 
@@ -177,6 +201,7 @@ class LocalExecutor:
         self.workers = int(workers)
         self.start_method = start_method
         self._pool: ProcessPoolExecutor | None = None
+        self._running: set[Future] = set()
 
     def start(self, spec: SimulationSpec) -> None:
         context = multiprocessing.get_context(self.start_method)
@@ -191,12 +216,15 @@ class LocalExecutor:
         # Keep a bounded number of tasks in flight, so an interrupted sweep loses little and
         # the queue does not hold the whole plan.
         queue = list(tasks)[::-1]
-        running: set[Future] = set()
+        running = self._running
         limit = 2 * self.workers
         while queue or running:
             while queue and len(running) < limit:
-                running.add(self._pool.submit(run_task, spec, queue.pop()))
-            finished, running = wait(running, return_when=FIRST_COMPLETED)
+                # Workers are spawned by submit: they inherit Ctrl-C ignored.
+                with _interrupts_ignored():
+                    running.add(self._pool.submit(run_task, spec, queue.pop()))
+            finished, _ = wait(running, return_when=FIRST_COMPLETED)
+            running -= finished
             for future in finished:
                 try:
                     result = future.result()
@@ -208,9 +236,26 @@ class LocalExecutor:
                 yield result
 
     def close(self) -> None:
+        """Shut the pool down; work still in flight (an interrupt, an error) is abandoned at
+        once: its workers are stopped rather than waited for."""
         if self._pool is not None:
+            if any(not future.done() for future in self._running):
+                self._stop_workers()
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
+        self._running = set()
+
+    def _stop_workers(self) -> None:
+        """Terminate the pool's worker processes (their results would not be read)."""
+        assert self._pool is not None
+        terminate = getattr(self._pool, "terminate_workers", None)  # Python >= 3.14
+        if terminate is not None:
+            terminate()
+            return
+        # Before 3.14 the pool keeps its processes in a private mapping.
+        for process in list(getattr(self._pool, "_processes", {}).values()):
+            if process.is_alive():
+                process.terminate()
 
 
 class DaskExecutor:

@@ -18,7 +18,7 @@ from drillid.cli.main import cli
           "d.md"], "parameter file not found"),
         (["robust-design", "--omega-range", "9:4"], "empty or reversed"),
         (["robust-design", "--grid", "6by4"], "--grid must look like 6x4"),
-        (["robust-design", "--risk", "2", "--workers", "1", "--duration", "10"],
+        (["robust-design", "--risk", "2", "--workers", "1", "--duration", "20"],
          "risk must lie strictly between 0 and 1"),
         (["robust-design", "--params", "missing.toml", "--workers", "1"],
          "parameter file not found"),
