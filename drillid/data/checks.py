@@ -32,6 +32,28 @@ SAMPLING_TOLERANCE = 0.01
 #: (60-200 rpm) exceed it.
 RPM_SUSPICION_RAD_S = 60.0
 
+#: Largest plausible 95th percentile of |torque| in N m: about ten times the torque rating of
+#: the largest top drives (100-150 kN m). A record above it was written in N m and declared (or
+#: defaulted) as kN m.
+TORQUE_MAX_N_M = 2.0e6
+
+#: Weight on bit [N] from which a record is taken to come from a well, not a lab rig (the UFRJ
+#: rig loads its bit with about 540 N; a field bit carries 10-300 kN).
+FIELD_WOB_N = 5.0e3
+
+#: Bit depth [m] from which a record is taken to come from a well.
+FIELD_DEPTH_M = 100.0
+
+#: Smallest plausible ratio of the median |torque on bit| to the median weight on bit [m] in a
+#: well: torque = mu WOB D / 3 with a friction coefficient mu >= 0.05 and a bit diameter
+#: D >= 0.1 m gives 1.7e-3 m; the paper's field string runs at about 0.1 m. A torque in kN m
+#: read as N m gives 1000 times less (1e-4 m for the paper's).
+TORQUE_PER_WOB_MIN_M = 3.0e-4
+
+#: Smallest plausible 95th percentile of |torque on bit| [N m] in a well (any bit at a depth of
+#: 100 m or more, carrying a field weight, turns against hundreds of N m at least).
+FIELD_TORQUE_MIN_N_M = 100.0
+
 #: Record-wise false-alarm probability of the spike check: the chance that a record of clean
 #: channels (a smooth signal plus Gaussian noise, white or coloured) has any sample flagged.
 #: :func:`detect_glitches` shares it among the channels.
@@ -154,8 +176,7 @@ def check_speed_units(frame: pd.DataFrame, sources: dict[str, str]) -> None:
     ------
     DataError
         If the 95th percentile of |speed| exceeds :data:`RPM_SUSPICION_RAD_S`; the message shows
-        the ``NAME:rpm`` mapping that fixes it. (A torque in kN m declared as N m cannot be told
-        apart from a large rig's torque, so torque is deliberately not checked.)
+        the ``NAME:rpm`` mapping that fixes it. Torques: :func:`check_torque_units`.
     """
     for name, key in (("bit_speed_rad_s", "bit_speed"), ("top_speed_rad_s", "top_speed")):
         if name not in frame:
@@ -174,6 +195,81 @@ def check_speed_units(frame: pd.DataFrame, sources: dict[str, str]) -> None:
                 f"--columns '{key}={source}:rpm', or pass check_units=False if it is really "
                 "rad/s"
             )
+
+
+def check_torque_units(frame: pd.DataFrame, sources: dict[str, str]) -> None:
+    """Refuse torques whose size says they were recorded in another unit than declared.
+
+    Torque alone cannot tell a lab rig (0.5 N m on the UFRJ rig) from a field record in kN m
+    read as N m (10 N m for the paper's string), so a torque is called too small only when the
+    record shows it comes from a well: a weight on bit of :data:`FIELD_WOB_N` or more, against
+    which the torque is implausibly small (median ratio below :data:`TORQUE_PER_WOB_MIN_M`), or
+    a bit depth of :data:`FIELD_DEPTH_M` or more with a torque below
+    :data:`FIELD_TORQUE_MIN_N_M`. A torque above :data:`TORQUE_MAX_N_M` is too large for any
+    string.
+
+    Parameters
+    ----------
+    frame
+        Canonical frame in SI units.
+    sources
+        Canonical column name -> source column name, used to spell the fix.
+
+    Raises
+    ------
+    DataError
+        Naming the channel, its level and the ``--columns 'KEY=SOURCE:kN m'`` (or ``:N m``)
+        mapping that fixes it.
+    """
+    for name, key in (("torque_on_bit_Nm", "torque_on_bit"), ("top_torque_Nm", "top_torque")):
+        torque = _finite_magnitude(frame, name)
+        if torque is None:
+            continue
+        source = sources.get(name, name)
+        level = float(np.percentile(torque, 95))
+        if level > TORQUE_MAX_N_M:
+            raise DataError(
+                f"{name}: 95th percentile of |torque| is {level:.4g} N m, beyond any drill "
+                f"string (top drives deliver up to about 150 kN m); the channel looks like it "
+                f"is in N m declared as kN m. Declare the unit with --columns "
+                f"'{key}={source}:N m', or pass check_units=False if it is really kN m")
+        if name != "torque_on_bit_Nm":
+            continue  # the top torque also turns the string against the wellbore
+        reason = _small_for_a_well(frame, torque, level)
+        if reason is not None:
+            raise DataError(
+                f"{name}: {reason}; the channel looks like it is in kN m read as N m. Declare "
+                f"the unit with --columns '{key}={source}:kN m', or pass check_units=False if "
+                "it is really N m")
+
+
+def _finite_magnitude(frame: pd.DataFrame, name: str) -> np.ndarray | None:
+    """|values| of the finite samples of column ``name``; None when there are none."""
+    if name not in frame:
+        return None
+    values = np.abs(frame[name].to_numpy(dtype=float))
+    values = values[np.isfinite(values)]
+    return values if values.size else None
+
+
+def _small_for_a_well(frame: pd.DataFrame, torque: np.ndarray, level: float) -> str | None:
+    """Why the torque on bit ``torque`` (95th percentile ``level``) is too small for the well
+    the record comes from; None when it is plausible, or the record may come from a lab rig."""
+    wob = _finite_magnitude(frame, "wob_N")
+    if wob is not None and float(np.median(wob)) >= FIELD_WOB_N:
+        weight = float(np.median(wob))
+        ratio = float(np.median(torque)) / weight
+        if ratio < TORQUE_PER_WOB_MIN_M:
+            return (f"median |torque on bit| {float(np.median(torque)):.4g} N m against a median "
+                    f"weight on bit of {weight:.4g} N is {ratio:.2g} m of torque per newton, "
+                    f"below the {TORQUE_PER_WOB_MIN_M:.1g} m of any bit in a well")
+    depth = _finite_magnitude(frame, "depth_m")
+    if depth is not None and float(np.median(depth)) >= FIELD_DEPTH_M \
+            and level < FIELD_TORQUE_MIN_N_M:
+        return (f"95th percentile of |torque on bit| is {level:.4g} N m at a bit depth of "
+                f"{float(np.median(depth)):.4g} m, below the {FIELD_TORQUE_MIN_N_M:g} N m of any "
+                "bit in a well")
+    return None
 
 
 def _odd_window(window_s: float, sample_rate_hz: float, minimum: int) -> int:

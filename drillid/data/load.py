@@ -22,6 +22,7 @@ import pandas as pd
 from drillid.data.checks import (
     check_speed_units,
     check_time,
+    check_torque_units,
     describe_irregularity,
     describe_mask,
     detect_glitches,
@@ -267,7 +268,9 @@ def load_measurements(
         time; see :func:`drillid.data.checks.resample_uniform`). Without it irregular sampling
         raises.
     check_units
-        Refuse angular speeds that look like rpm declared as rad/s.
+        Refuse angular speeds that look like rpm declared as rad/s, and torques that look
+        like kN m read as N m (or N m declared as kN m); see
+        :func:`drillid.data.checks.check_torque_units`.
     min_cycles
         Fewest complete stick-slip cycles (:func:`drillid.data.preprocess.segment_cycles`)
         required; 0 disables the check (for instance for records without stick-slip).
@@ -382,6 +385,7 @@ def load_measurements(
 
     if check_units:
         check_speed_units(frame, sources)
+        check_torque_units(frame, sources)
 
     if glitches:
         found = detect_glitches(frame, rate)
