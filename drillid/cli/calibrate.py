@@ -136,7 +136,8 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
               window: tuple[float, float] | None, resample_hz: float | None,
               lowpass_hz: float | None, target: str, uncertainty: str, fix: str | None,
               starts: int, min_cycles: int, out: Path, report_dir: Path | None,
-              json_path: Path | None, smoothing: str | float | None = "auto") -> None:
+              json_path: Path | None, smoothing: str | float | None = "auto",
+              unit_check: bool = True) -> None:
     """Calibrate the bit-rock law (and the PSD of eta) on the measurement file DATA.
 
     With --level cycles, also fit the string's stick-slip cycles (of DATA, or of published
@@ -147,10 +148,11 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
         columns=columns, law=law_name, effects=effect_names, effect_files=effect_files,
         window=window, resample_hz=resample_hz, lowpass_hz=lowpass_hz,
         target=target, uncertainty=uncertainty, fixed=_parse_fixed(fix), starts=starts,
-        min_cycles=min_cycles, smoothing=smoothing,
+        min_cycles=min_cycles, smoothing=smoothing, check_units=unit_check,
     )
     if level == "drive":
-        _calibrate_drive(data, columns, window, resample_hz, string_path, out, json_path)
+        _calibrate_drive(data, columns, window, resample_hz, string_path, out, json_path,
+                         unit_check)
         return
     if level == "cycles":
         _calibrate_cycles(data, targets_path, free_text, start_path, omega, record_smoothing,
@@ -180,7 +182,8 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
 
 def _calibrate_drive(data: Path | None, columns: str | None,
                      window: tuple[float, float] | None, resample_hz: float | None,
-                     string_path: Path | None, out: Path, json_path: Path | None) -> None:
+                     string_path: Path | None, out: Path, json_path: Path | None,
+                     unit_check: bool = True) -> None:
     """``--level drive``: the PI drive fitted to the top speed and torque, as a string file."""
     from drillid.cli.common import DEFAULT_STRING
     from drillid.data.load import load_measurements
@@ -198,7 +201,8 @@ def _calibrate_drive(data: Path | None, columns: str | None,
                           "without one (the fitted drive is added to it)")
     # No stick-slip cycles are needed: the drive is fitted on every sample.
     measurements = load_measurements(data, columns, min_cycles=0, time_window=window,
-                                     resample_hz=resample_hz, nan_policy="mask")
+                                     resample_hz=resample_hz, nan_policy="mask",
+                                     check_units=unit_check)
     require_columns(measurements.frame.columns)
     keep = measurements.valid_for("top_speed_rad_s", "top_torque_Nm")
     if not keep.all():

@@ -518,7 +518,8 @@ def record_options(*, resample: bool = True,
                    lowpass_help: str = "Zero-phase low-pass of speed and torque [Hz].") -> Callable:
     """How a measurement file is read and prepared: ``--columns``, ``--window`` (passed as
     ``(start, stop)``), ``--resample`` (as ``resample_hz``; optional), ``--lowpass`` (as
-    ``lowpass_hz``) and ``--smoothing``."""
+    ``lowpass_hz``), ``--smoothing`` and ``--unit-check/--no-unit-check`` (as
+    ``unit_check``: :func:`drillid.data.load_measurements`' ``check_units``)."""
     options = [
         click.option("--columns", default=None, help=columns_help),
         click.option("--window", default=None, metavar="START:STOP", callback=_window,
@@ -531,6 +532,11 @@ def record_options(*, resample: bool = True,
     options += [
         click.option("--lowpass", "lowpass_hz", type=float, default=None, help=lowpass_help),
         smoothing_option(),
+        click.option("--unit-check/--no-unit-check", "unit_check", default=True,
+                     show_default=True,
+                     help="Refuse speeds that look like rpm declared as rad/s and torques that "
+                          "look like kN m read as N m; --no-unit-check takes the units of "
+                          "--columns as given."),
     ]
     return _stack(options)
 

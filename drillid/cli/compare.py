@@ -220,7 +220,7 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
             string_path: Path | None, dynamic: bool, predictions_path: Path | None,
             report_dir: Path | None, json_path: Path | None,
             smoothing: str | float | None = "auto",
-            effect_files: tuple[Path, ...] = ()) -> None:
+            effect_files: tuple[Path, ...] = (), unit_check: bool = True) -> None:
     """Compare a calibrated model with DATA at the law and dynamic levels."""
     from drillid.cli.diagnose import load_record
     from drillid.diagnose.compare import compare_law, dynamic_comparison
@@ -232,7 +232,7 @@ def compare(data: Path, params: Path, after_params: Path | None, columns: str | 
 
     parameters = ModelParameters.read(params)
     label = parameters.law.label
-    record = load_record(data, columns, window)
+    record = load_record(data, columns, window, unit_check=unit_check)
     comparison = compare_law(record, parameters.law, parameters.values, lowpass_hz=lowpass_hz,
                              smoothing=smoothing)
     metrics = _metrics(comparison)

@@ -25,12 +25,14 @@ from drillid.cli.common import (
 
 
 def load_record(data: Path, columns: str | None, window: tuple[float, float] | None = None,
-                resample_hz: float | None = None):
-    """Load a record for comparison or diagnosis (records without stick are allowed)."""
+                resample_hz: float | None = None, unit_check: bool = True):
+    """Load a record for comparison or diagnosis (records without stick are allowed);
+    ``unit_check`` is ``--unit-check/--no-unit-check``."""
     from drillid.data import load_measurements
 
     return load_measurements(data, columns, nan_policy="mask", min_cycles=0,
-                             resample_hz=resample_hz, time_window=window)
+                             resample_hz=resample_hz, time_window=window,
+                             check_units=unit_check)
 
 
 def split_names(text: str | None) -> list[str] | None:
@@ -106,7 +108,7 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
              json_path: Path, report_dir: Path | None,
              smoothing: str | float | None = "auto", discover: bool = False,
              write_effect_path: Path | None = None, effect_name: str = "discovered",
-             force: bool = False) -> None:
+             force: bool = False, unit_check: bool = True) -> None:
     """Score every applicable effect missing from the model by blocked cross-validation."""
     from drillid.diagnose.auto import AutoDiagnosis
     from drillid.diagnose.candidates import Diagnosis
@@ -123,7 +125,7 @@ def diagnose(data: Path, params: Path | None, law_name: str | None, effects: str
     for name in names or []:
         get_effect(name)  # unknown names fail before any work
     law, values = starting_model(params, law_name)
-    record = load_record(data, columns, window, resample_hz)
+    record = load_record(data, columns, window, resample_hz, unit_check)
     options = {"n_folds": n_folds, "threshold": threshold, "lowpass_hz": lowpass_hz,
                "progress": True, "smoothing": smoothing}
     if string_path is not None:

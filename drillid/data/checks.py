@@ -54,6 +54,9 @@ TORQUE_PER_WOB_MIN_M = 3.0e-4
 #: 100 m or more, carrying a field weight, turns against hundreds of N m at least).
 FIELD_TORQUE_MIN_N_M = 100.0
 
+#: How a message says to keep the units as declared, on the command line and in Python.
+KEEP_UNITS = "give --no-unit-check (in Python: load_measurements(..., check_units=False))"
+
 #: Record-wise false-alarm probability of the spike check: the chance that a record of clean
 #: channels (a smooth signal plus Gaussian noise, white or coloured) has any sample flagged.
 #: :func:`detect_glitches` shares it among the channels.
@@ -192,8 +195,7 @@ def check_speed_units(frame: pd.DataFrame, sources: dict[str, str]) -> None:
                 f"{name}: 95th percentile of |speed| is {level:.4g} rad/s "
                 f"({level * 60 / (2 * np.pi):.4g} rpm if it were rad/s), implausible for a drill "
                 f"string; the channel looks like it is in rpm. Declare the unit with "
-                f"--columns '{key}={source}:rpm', or pass check_units=False if it is really "
-                "rad/s"
+                f"--columns '{key}={source}:rpm', or, if it really is rad/s, {KEEP_UNITS}"
             )
 
 
@@ -232,15 +234,15 @@ def check_torque_units(frame: pd.DataFrame, sources: dict[str, str]) -> None:
                 f"{name}: 95th percentile of |torque| is {level:.4g} N m, beyond any drill "
                 f"string (top drives deliver up to about 150 kN m); the channel looks like it "
                 f"is in N m declared as kN m. Declare the unit with --columns "
-                f"'{key}={source}:N m', or pass check_units=False if it is really kN m")
+                f"'{key}={source}:N m', or, if it really is kN m, {KEEP_UNITS}")
         if name != "torque_on_bit_Nm":
             continue  # the top torque also turns the string against the wellbore
         reason = _small_for_a_well(frame, torque, level)
         if reason is not None:
             raise DataError(
                 f"{name}: {reason}; the channel looks like it is in kN m read as N m. Declare "
-                f"the unit with --columns '{key}={source}:kN m', or pass check_units=False if "
-                "it is really N m")
+                f"the unit with --columns '{key}={source}:kN m', or, if it really is N m, "
+                f"{KEEP_UNITS}")
 
 
 def _finite_magnitude(frame: pd.DataFrame, name: str) -> np.ndarray | None:

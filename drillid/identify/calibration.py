@@ -125,6 +125,7 @@ def calibrate_file(
     min_cycles: int = 3,
     smoothing: str | float | None = "auto",
     fit_options: Mapping[str, Any] | None = None,
+    check_units: bool = True,
 ) -> dict[str, Any]:
     """Load a record, fit the law and the PSD of eta; return the pieces.
 
@@ -158,6 +159,9 @@ def calibrate_file(
         the summary; the mean cycle of ``target="mean_cycle"``). With fewer, the slip-sample
         fit still runs (it needs no cycles) and a warning says the cycle-based outputs are
         skipped; ``target="mean_cycle"`` with too few cycles is an error.
+    check_units
+        Refuse speeds and torques whose size says their unit is not the declared one
+        (:func:`drillid.data.load_measurements`; ``--no-unit-check`` turns it off).
 
     Returns
     -------
@@ -189,7 +193,7 @@ def calibrate_file(
     # Cycles are counted here rather than required by the loader: the slip-sample fit needs
     # none, so too few of them only skips what is computed from cycles.
     measurements = load_measurements(data, columns, time_window=window, resample_hz=resample_hz,
-                                     nan_policy="mask", min_cycles=0)
+                                     nan_policy="mask", min_cycles=0, check_units=check_units)
     warnings: list[str] = []
     cycles, threshold = count_cycles(measurements)
     cycle_summary: dict[str, Any] = {"n_cycles": len(cycles), "min_cycles": min_cycles,
@@ -564,7 +568,8 @@ def _require_cycles(data: Path, law_options: dict[str, Any]) -> None:
 
     measurements = load_measurements(
         data, law_options.get("columns"), time_window=law_options.get("window"),
-        resample_hz=law_options.get("resample_hz"), nan_policy="mask", min_cycles=0)
+        resample_hz=law_options.get("resample_hz"), nan_policy="mask", min_cycles=0,
+        check_units=law_options.get("check_units", True))
     cycles, threshold = count_cycles(measurements)
     if len(cycles) < MIN_CYCLES:
         raise DataError(
