@@ -42,6 +42,79 @@ QUICK_FOLDS = 3
 FULL_FOLDS = 5
 
 
+#: The severity above which the paper calls stick-slip severe.
+SEVERE_GAMMA = 0.5
+
+
+def explain_response(summary: dict[str, Any]) -> list[str]:
+    """What the printed gamma and regime mean, with the run's own numbers.
+
+    Parameters
+    ----------
+    summary
+        The run's :func:`~drillid.cli.simulate.run_summary`.
+
+    Returns
+    -------
+    list of str
+        One line defining gamma (its formula filled in) and one saying what the regime is.
+    """
+    low, high = summary["speed_min_rad_s"], summary["speed_max_rad_s"]
+    omega, gamma = summary["omega_rad_s"], summary["gamma_ss"]
+    start, end = summary["steady_window_s"]
+    regime = summary["regime"]
+    if regime == 0:
+        meaning = "no oscillation (gamma below 1 %): the bit turns steadily"
+    elif regime is None:
+        meaning = ("aperiodic: no k of 1 to 6 makes every stick-slip cycle match the one k "
+                   "cycles later")
+    elif regime == 1:
+        meaning = (f"periodic: every cycle of the oscillation (period {summary['period_s']:.2f} s)"
+                   " is the same")
+    else:
+        meaning = (f"periodic over {regime} cycles: the oscillation repeats every {regime} "
+                   "cycles, not every one")
+    return [
+        f"gamma, the stick-slip severity: (w_max - w_min) / (2 Omega) of the bit speed w in "
+        f"the steady-state window ({start:g}-{end:g} s) = ({high:.2f} - {low:.2f}) / "
+        f"(2 x {omega:g}) = {gamma:.3f}; 0 is a steady rotation, above {SEVERE_GAMMA:g} the "
+        "paper calls it severe",
+        f"regime {regime}: {meaning}",
+    ]
+
+
+def confirm_hidden(card: dict[str, Any] | None, verdict: str | None) -> tuple[str, Any]:
+    """After the blind diagnosis: what the record's data card says was hidden, against it.
+
+    Parameters
+    ----------
+    card
+        ``metadata["card"]`` of the loaded record (:meth:`~drillid.data.columns.DataCard.
+        metadata`), or None for a record without a data card.
+    verdict
+        The diagnosis' verdict (an effect name or None).
+
+    Returns
+    -------
+    tuple
+        (the sentence to print, the hidden effect the card names or None).
+    """
+    hidden = None if card is None else card.get("hidden_effect")
+    if hidden is None:
+        return ("what was hidden: the record's data card does not say (a measured record, or "
+                "no card), so there is nothing to check the verdict against", None)
+    where = f"{Path(card['card']).name} [data.how_made] hidden_effect = {hidden!r}"
+    if hidden == "none":
+        outcome = ("nothing was hidden, and the diagnosis found nothing" if verdict is None
+                   else f"nothing was hidden, but the diagnosis named {verdict}")
+    elif verdict == hidden:
+        outcome = f"the diagnosis found the hidden effect, {hidden}"
+    else:
+        outcome = (f"the diagnosis did not find it (verdict: "
+                   f"{verdict if verdict is not None else 'none'})")
+    return f"what was hidden (read after the diagnosis): {where}: {outcome}", hidden
+
+
 def _version_row(label: str, metrics: dict[str, Any]) -> dict[str, Any]:
     """One row of the error-by-version figure from a :func:`compare_law` metrics dict."""
     folds = metrics["cv_fold_rmse_Nm"]
@@ -152,14 +225,20 @@ def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
                    f"{c['folds_improved']}/{c['n_folds']} folds  significant="
                    f"{c['significant']!s:5s}  identifiable={c['identifiable']}")
     verdict = diagnosis.verdict_
+    # Read only now, after the diagnosis, which never sees it.
+    reveal, hidden = confirm_hidden(record.metadata.get("card"), verdict)
     summary: dict[str, Any] = {
         "record": str(record_path), "window_s": list(span), "n_folds": n_folds,
         "compare": {"law": paper.law.label, "metrics": before.metrics,
                     "where_it_fails": where},
         "diagnosis": diagnosis_report, "verdict": verdict,
+        "hidden_effect": {"card_says": hidden,
+                          "found": None if hidden is None else verdict == hidden
+                          or (hidden == "none" and verdict is None)},
     }
     if verdict is None:
         click.echo("verdict: none (no effect is both significant and identifiable)")
+        click.echo(reveal)
         summary["figures"] = [str(p) for p in figures]
         summary["wall_s"] = time.perf_counter() - started
         return summary
@@ -168,6 +247,7 @@ def discrepancy_story(record_path: Path, out_dir: Path, n_folds: int,
                f" mean-square error, improves {winner['folds_improved']} of "
                f"{winner['n_folds']} folds")
     click.echo(f"  {winner['explanation']}")
+    click.echo(reveal)
 
     click.echo(f"\n-- 3. add {verdict} and watch the error fall --")
     law = paper.law.with_effects(verdict)
@@ -235,6 +315,8 @@ def demo(report_dir: Path, omega: float, duration: float, record_path: Path,
                                title=f"paper's law, field string, top speed {omega:g} rad/s")
     write_json(report_dir / "response_summary.json", summary)
     click.echo(format_summary(summary))
+    for line in explain_response(summary):
+        click.echo(line)
     click.echo(f"figures: {', '.join(str(p) for p in written)}")
     click.echo(f"summary: {report_dir / 'response_summary.json'}")
 

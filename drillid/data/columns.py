@@ -257,6 +257,10 @@ class DataCard:
 
     ``synthetic`` is required: whoever writes the card must say whether the data is real, so a
     calibration on simulated data can never pass for one on measurements.
+
+    ``hidden_effect`` is the ``hidden_effect`` of a generated record's ``[data.how_made]``
+    table (``"none"`` when nothing was hidden; None when the card does not say): what a blind
+    diagnosis can be checked against afterwards, never an input of one.
     """
 
     path: Path
@@ -267,6 +271,7 @@ class DataCard:
     source: str = ""
     how_made: str = ""
     columns: dict[str, ColumnSpec] | None = field(default=None)
+    hidden_effect: str | None = None
 
     def metadata(self) -> dict[str, Any]:
         """Card fields as plain values, for reports."""
@@ -278,6 +283,7 @@ class DataCard:
             "sample_rate_hz": self.sample_rate_hz,
             "source": self.source,
             "how_made": self.how_made,
+            "hidden_effect": self.hidden_effect,
         }
 
 
@@ -328,4 +334,12 @@ def read_data_card(path: str | Path) -> DataCard:
         source=str(data.get("source", "")),
         how_made=str(data.get("how_made", "")),
         columns=columns,
+        hidden_effect=_hidden_effect(data.get("how_made")),
     )
+
+
+def _hidden_effect(how_made: Any) -> str | None:
+    """``hidden_effect`` of a card's ``[data.how_made]`` table; None when it does not say."""
+    if isinstance(how_made, dict) and isinstance(how_made.get("hidden_effect"), str):
+        return how_made["hidden_effect"]
+    return None

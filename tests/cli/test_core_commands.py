@@ -98,6 +98,13 @@ def test_demo_runs_and_saves_figures(runner, tmp_path):
     assert story["compare"]["where_it_fails"], "the written summary is missing"
     assert story["verdict"] == hidden
     assert f"verdict: {hidden}" in result.output
+    # gamma and the regime are defined; the hidden effect is confirmed from the card, after
+    # the verdict.
+    assert "gamma, the stick-slip severity: (w_max - w_min) / (2 Omega)" in result.output
+    assert "regime 1: periodic" in result.output
+    reveal = f"the diagnosis found the hidden effect, {hidden}"
+    assert result.output.index(reveal) > result.output.index(f"verdict: {hidden}")
+    assert story["hidden_effect"] == {"card_says": hidden, "found": True}
     winner = story["diagnosis"]["candidates"][0]
     assert winner["effect"] == hidden and winner["significant"] and winner["identifiable"]
     # The fitted strength of the effect is the generator's within 20 % (200 s of eta-driven
