@@ -124,6 +124,24 @@ def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
                    "statistics, --target mean_cycle). With fewer, the slip-sample fit (which "
                    "needs no cycles) still runs and a warning says the rest is skipped; "
                    "--target mean_cycle is then an error.")
+@click.option("--posterior", "posterior_draws", type=click.IntRange(min=20), default=None,
+              help="Also draw N parameter sets from the posterior of the law's and the PSD's "
+                   "parameters given the record (N >= 20; needs --posterior-out).")
+@click.option("--posterior-out", "posterior_out",
+              type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="File of the posterior draws, one row each, one column per parameter "
+                   "(CSV or Parquet by the extension); read by robust-speed and robust-design "
+                   "--posterior.")
+@click.option("--posterior-method", "posterior_method",
+              type=click.Choice(["auto", "laplace", "emcee"]), default="auto",
+              show_default=True,
+              help="'laplace': Gaussian in the fit's coordinates with the HAC covariance; "
+                   "'emcee': ensemble sampler on the curvature-adjusted likelihood; 'auto': "
+                   "Laplace unless its importance-sampling check (PSIS k > 0.7) fails.")
+@click.option("--posterior-steps", "posterior_steps", type=click.IntRange(min=500),
+              default=20000, show_default=True,
+              help="Most sampler steps per walker (a chain stopped there is flagged not "
+                   "converged).")
 @out_file_option("Parameter file to write (TOML, read by simulate, sweep, ...).", required=True)
 @report_option("Folder for figures and the summary table.")
 @json_option()
@@ -136,8 +154,10 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
               window: tuple[float, float] | None, resample_hz: float | None,
               lowpass_hz: float | None, target: str, uncertainty: str, fix: str | None,
               starts: int, min_cycles: int, out: Path, report_dir: Path | None,
-              json_path: Path | None, smoothing: str | float | None = "auto",
-              unit_check: bool = True) -> None:
+              json_path: Path | None, posterior_draws: int | None = None,
+              posterior_out: Path | None = None, posterior_method: str = "auto",
+              posterior_steps: int = 20000,
+              smoothing: str | float | None = "auto", unit_check: bool = True) -> None:
     """Calibrate the bit-rock law (and the PSD of eta) on the measurement file DATA.
 
     With --level cycles, also fit the string's stick-slip cycles (of DATA, or of published
@@ -150,6 +170,15 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
         target=target, uncertainty=uncertainty, fixed=_parse_fixed(fix), starts=starts,
         min_cycles=min_cycles, smoothing=smoothing, check_units=unit_check,
     )
+    if (posterior_draws is None) != (posterior_out is None):
+        raise ConfigError("--posterior N and --posterior-out FILE go together: give both "
+                          "(e.g. --posterior 500 --posterior-out draws.csv)")
+    if posterior_out is not None and posterior_out.suffix.lower() not in (".csv", ".parquet"):
+        raise ConfigError(f"--posterior-out {posterior_out}: the extension must be .csv or "
+                          ".parquet")
+    if posterior_draws is not None and level != "law":
+        raise ConfigError("--posterior belongs to the law level (the posterior of the law's "
+                          "and the PSD's parameters given the record): leave out --level")
     if level == "drive":
         _calibrate_drive(data, columns, window, resample_hz, string_path, out, json_path,
                          unit_check)
@@ -168,16 +197,75 @@ def calibrate(data: Path | None, level: str, targets_path: Path | None, free_tex
                           "--level cycles --targets FILE.toml for published cycle statistics)")
     result = calibrate_file(data, string=string_path, **law_options)
     result["parameters"].write(out)
+    posterior = predictive = None
+    if posterior_draws is not None:
+        posterior = _posterior(result, data, posterior_draws, posterior_method,
+                               posterior_steps, posterior_out)
+        if string_path is not None:
+            from drillid.identify.predictive import predictive_check
+            from drillid.model.string import StringDescription
+
+            predictive = predictive_check(
+                posterior.draws_, result["fit"].law_, StringDescription.from_toml(string_path),
+                result["measurements"].frame)
     if json_path is not None:
-        write_json(json_path, json_summary(result))
+        summary = json_summary(result)
+        if posterior is not None:
+            from drillid.identify.posterior import posterior_summary
+
+            summary["posterior"] = {**posterior_summary(posterior),
+                                    "file": str(posterior_out),
+                                    "predictive_check": predictive}
+        write_json(json_path, summary)
     if report_dir is not None:
         write_report(result, report_dir)
     click.echo(parameter_table(result))
     click.echo(f"wrote {out}")
-    for warning in result["warnings"]:
+    if posterior is not None:
+        from drillid.identify.posterior import posterior_table
+
+        click.echo("")
+        click.echo(posterior_table(posterior))
+        click.echo(f"wrote {posterior_out}")
+        click.echo(_predictive_lines(predictive))
+    for warning in result["warnings"] + (posterior.warnings_ if posterior is not None else []):
         click.echo(f"warning: {warning}")
     if result["psd_error"]:
         click.echo(f"PSD fit skipped: {result['psd_error']}")
+
+
+def _predictive_lines(check: dict[str, Any] | None) -> str:
+    """The posterior predictive check as text (or how to get it)."""
+    if check is None:
+        return ("posterior predictive check: give --string (the string the record was "
+                "measured on) to compare the cycles simulated from the draws with the record's")
+    lines = [f"posterior predictive check: {check['runs']} runs of {check['duration_s']:.0f} s "
+             f"at {check['omega']:.3g} rad/s (the first {check['warmup_s']:.0f} s dropped)"
+             + (f", {check['failed']} failed" if check["failed"] else "")]
+    for name, entry in check["statistics"].items():
+        if entry["simulated"] is None:
+            lines.append(f"  {name:<16} record {entry['record']:.4g}: not judged (undefined)")
+            continue
+        low, middle, high = entry["simulated"]
+        verdict = "bracketed" if entry["bracketed"] else "NOT bracketed"
+        lines.append(f"  {name:<16} record {entry['record']:.4g}, simulated {middle:.4g} "
+                     f"[{low:.4g}, {high:.4g}]: {verdict} (rank {entry['rank']:.2f})")
+    return "\n".join(lines)
+
+
+def _posterior(result: dict[str, Any], data: Path, n_draws: int, method: str, steps: int,
+               out: Path) -> Any:
+    """The posterior draws of a law-level calibration, written to ``out``."""
+    from drillid.identify.posterior import Posterior
+
+    if result["psd_fit"] is None:
+        raise ConfigError(f"--posterior needs the PSD of eta, whose fit was skipped: "
+                          f"{result['psd_error']}")
+    posterior = Posterior(n_draws, method=method, max_steps=steps,  # type: ignore[arg-type]
+                          progress=sys.stderr.isatty()).fit(result["fit"], result["psd_fit"],
+                                                            source=Path(data).name)
+    posterior.draws_.write(out)
+    return posterior
 
 
 def _calibrate_drive(data: Path | None, columns: str | None,

@@ -194,6 +194,10 @@ class LawFit:
         (:func:`drillid.identify.policy.determined_combinations`).
     on_bounds_ : dict
         ``{name: "lower" | "upper"}`` for parameters on a bound.
+    problem_ : LawProblem
+        The NLP as solved (its samples, scales and bounds), for posteriors and refits.
+    z_ : numpy.ndarray
+        The solution in the problem's normalised unknowns.
     smoothing_ : Smoothing
         The preprocessing used (:class:`drillid.identify.preprocessing.Smoothing`).
     """
@@ -545,6 +549,8 @@ class LawFit:
         z_hat = best["z"]
         params = problem.values_of(z_hat)
         self.params_ = params
+        self.problem_ = problem
+        self.z_ = np.asarray(z_hat, dtype=float)
         self.free_ = list(self_free)
         self.fixed_ = dict(fixed)
         self.ipopt_status_ = best["status"]

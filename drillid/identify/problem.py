@@ -353,6 +353,7 @@ class LawProblem:
         self._g_lower: list[float] = []
         self._functions: dict[str, dict[str, Any]] = {}
         self._solvers: dict[tuple[str, str], Any] = {}
+        self._sum_of_squares: Any = None
         self._build_sensitivities()
 
     # ------------------------------------------------------------------ construction
@@ -537,6 +538,15 @@ class LawProblem:
         values = project(values, self.law, self.bounds, EXPONENT_GAP)
         return {name: values[name] for name in self.names}
 
+    def feasible(self, z: np.ndarray) -> bool:
+        """True when ``z`` lies inside the bounds and satisfies the linear constraints (the
+        support of a flat prior over the parameter records' bounds)."""
+        z = np.asarray(z, dtype=float)
+        if not (np.all(z >= self.lower) and np.all(z <= self.upper)):
+            return False
+        g, lower = self._constraints(z)
+        return all(float(value) >= bound for value, bound in zip(g, lower, strict=True))
+
     def physical(self, z: np.ndarray) -> np.ndarray:
         """The fitted parameters' values at ``z`` (paper's coordinates, order of
         :attr:`free_names`)."""
@@ -622,3 +632,20 @@ class LawProblem:
     def jacobian(self, z: np.ndarray) -> np.ndarray:
         """d(law torque / torque_scale) / dz at every sample, shape (n, n_free)."""
         return np.asarray(self._jacobian(z))
+
+    def sum_of_squares(self, z: np.ndarray) -> float:
+        """Unweighted sum of squared residuals at ``z``, in units of :attr:`torque_scale`.
+
+        Built on first use as one SX graph of every sample (the map called on SX symbols
+        expands): about five times faster per call than the mapped residual, which is what a
+        sampler calling it tens of thousands of times needs.
+        """
+        if self._sum_of_squares is None:
+            inputs1, model1, _ = self._sample_symbols()
+            residual = inputs1[-1] - model1
+            each = ca.Function("square", inputs1, [residual * residual]).map(
+                self.n, [True] + [False] * 5, [True])
+            z1 = ca.SX.sym("z", len(self.free))
+            self._sum_of_squares = ca.Function("sum_of_squares", [z1],
+                                               [each(z1, *self._data_arguments())])
+        return float(self._sum_of_squares(np.asarray(z, dtype=float)))

@@ -243,6 +243,10 @@ class PSDFit:
     model_ : PaperPSD
         Fitted eta model (``scale = 1``), without the noise floor: this is what simulations
         use.
+    covariance_ : numpy.ndarray or None
+        The sandwich covariance behind :attr:`std_errors_`, over ``A0, a, b`` and, when the
+        floor is fitted and off its bound, ``N`` [1/Hz] (None when the band does not
+        determine them).
     noise_psd_, noise_psd_std_error_ : float
         The noise floor ``N`` [1/Hz, one-sided, eta units] and its standard error (NaN when
         the floor sits on its lower bound 0 or is not fitted).
@@ -663,11 +667,12 @@ class PSDFit:
         self.r2_loglog_ = float(1.0 - np.sum(weights * residual**2) / total)
         # The scatter of log chi2(nu) / nu is known when nu is: trigamma(nu / 2).
         welch_variance = None if dof is None else float(scipy.special.polygamma(1, dof / 2.0))
-        errors, noise_error = self._standard_errors(
+        errors, noise_error, covariance = self._standard_errors(
             x, residual, weights, model, self.noise_psd_, bin_correlation,
             free_noise=self.noise and not self.noise_at_bound_, welch_variance=welch_variance,
         )
         self.std_errors_ = errors
+        self.covariance_ = covariance
         self.noise_psd_std_error_ = noise_error
         if self.noise and self.noise_at_bound_:
             logger.info("PSD fit: no white noise floor detected (N at its lower bound 0)")
@@ -781,14 +786,14 @@ class PSDFit:
         *,
         free_noise: bool,
         welch_variance: float | None = None,
-    ) -> tuple[dict[str, float], float]:
+    ) -> tuple[dict[str, float], float, NDArray[np.float64] | None]:
         # Weighted least squares with correlated errors: Cov = H^-1 J'W Sigma W J H^-1, with
         # H = J'WJ, Sigma = sigma^2 R (R banded from the Welch bin correlation), sigma^2
         # estimated from the residual scatter. Assumes the model is adequate (residuals are
         # noise). A floor on its bound is held there (the constrained estimator's
         # linearisation), so it contributes no column.
         nan = float("nan")
-        failed = ({"f0": nan, "A0": nan, "a": nan, "b": nan}, nan)
+        failed = ({"f0": nan, "A0": nan, "a": nan, "b": nan}, nan, None)
         A0, a, b = model.A0, model.a, model.b  # noqa: N806
         below = x < math.log(model.f0)
         eta = np.exp(np.where(below, A0, a * x + b))
@@ -834,7 +839,7 @@ class PSDFit:
             "a": float(errors[1]),
             "b": float(errors[2]),
         }
-        return eta_errors, float(errors[3]) if free_noise else nan
+        return eta_errors, float(errors[3]) if free_noise else nan, covariance
 
     def _rolloff(self, bin_correlation: Sequence[float]) -> float | None:
         """The mean log drop below the model at the band's upper edge, or None if none.
