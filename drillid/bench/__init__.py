@@ -22,5 +22,6 @@ CASES: dict[str, str] = {
 ON_REQUEST: dict[str, str] = {
     "DISCOVER": "drillid.bench.discover:run",
     "IDENTIFY": "drillid.bench.identify:run",
+    "POSTERIOR": "drillid.bench.posterior:run",
     "STUDY": "drillid.bench.study:run",
 }

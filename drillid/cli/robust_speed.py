@@ -34,6 +34,24 @@ from drillid.cli.common import (
 DEFAULT_GRID_STEP = 1.0
 
 
+def _posterior_draws(path: Path, params: Path, accept_unconverged: bool) -> Any:
+    """The draws of ``path``, checked against the law of ``params`` and their convergence."""
+    from drillid.errors import DesignError
+    from drillid.model.draws import read_draws
+    from drillid.model.params_io import ModelParameters
+
+    draws = read_draws(path, ModelParameters.read(params).law)
+    if not draws.converged and not accept_unconverged:
+        details = "; ".join(draws.metadata.get("warnings", [])) or "no diagnostics recorded"
+        raise DesignError(f"the posterior draws in {path} are flagged as not converged "
+                          f"({details}): draw again with more steps, or pass "
+                          "--accept-unconverged to use them anyway")
+    if not draws.converged:
+        click.echo(f"warning: using posterior draws flagged as not converged ({path})",
+                   err=True)
+    return draws
+
+
 def _sampler(params: Path, string_path: Path, duration: float, seed: int,
              workers: int | None, scheduler: str | None, psd_scale: float = 1.0,
              top_drive: tuple[str, dict[str, float]] | None = None, start: str = "rest",
@@ -76,6 +94,18 @@ def _common(function: Callable) -> Callable:
         executor_options(),
         json_option("Write the result as JSON."),
         report_option("Folder for figures."),
+        click.option("--posterior", "posterior_path",
+                     type=click.Path(dir_okay=False, path_type=Path), default=None,
+                     help="Posterior draws of the law's and the PSD's parameters (written by "
+                          "calibrate --posterior N --posterior-out FILE): each realization "
+                          "draws a parameter set and an eta; the answer is compared with the "
+                          "point estimate's (--params)."),
+        click.option("--etas-per-draw", "etas_per_draw", type=click.IntRange(min=2), default=5,
+                     show_default=True,
+                     help="Realizations of eta per parameter draw (--posterior): what splits "
+                          "the risk into the parameters' part and eta's."),
+        click.option("--accept-unconverged", "accept_unconverged", is_flag=True,
+                     help="Use posterior draws whose sampler did not converge."),
     ]
     for option in reversed(options):
         function = option(function)
@@ -102,9 +132,13 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
                  json_path: Path | None, report_dir: Path | None,
                  omega: tuple[float, float, float | None], grid_step: float | None,
                  resolution: float, max_samples: int, psd_scales: str,
-                 start: str = "rest") -> None:
+                 start: str = "rest", posterior_path: Path | None = None,
+                 etas_per_draw: int = 5, accept_unconverged: bool = False) -> None:
     """The lowest top speed whose upper confidence bound on P(gamma > THRESHOLD) <= RISK."""
     from drillid.design.robust_speed import RobustSpeed, deterministic_threshold
+
+    draws = (None if posterior_path is None
+             else _posterior_draws(posterior_path, params, accept_unconverged))
 
     low, high, step = omega
     if grid_step is not None:
@@ -149,6 +183,13 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
                                "status": other.status_, "message": other.message(),
                                "realizations": other.realizations_})
         result["psd_scale_study"] = robustness
+        if draws is not None:
+            result = _posterior_speed(result, draws, posterior_path, etas_per_draw, sampler,
+                                      executor, RobustSpeed(
+                                          threshold=threshold, risk=risk, confidence=confidence,
+                                          omega_range=(low, high), grid_step=grid_step,
+                                          resolution=resolution, max_samples=max_samples,
+                                          allow_bistable=allow_bistable))
     finally:
         executor.close()
     if json_path is not None:
@@ -158,6 +199,8 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
 
         risk_curve(result, report_dir / "risk_curve.png")
     click.echo(result["message"])
+    if draws is not None:
+        click.echo(describe_posterior(result))
     click.echo(f"realizations: {result['realizations']} (against {result['grid_realizations']} "
                f"for {result['grid_description']})")
     click.echo(describe_deterministic(deterministic, threshold, high)
@@ -201,22 +244,34 @@ def robust_design(params: Path, string_path: Path,
                   scheduler: str | None, json_path: Path | None, report_dir: Path | None,
                   omega: tuple[float, float, None], wob_scale: tuple[float, float],
                   gamma_max: float, objective: str, samples: int, variables: str,
-                  bounds: str | None, grid: str | None, start: str = "rest") -> None:
+                  bounds: str | None, grid: str | None, start: str = "rest",
+                  posterior_path: Path | None = None, etas_per_draw: int = 5,
+                  accept_unconverged: bool = False) -> None:
     """Optimise Omega with other design variables (a WOB scale, the top drive's gains) on a
     surrogate with Ipopt, under risk and mean-gamma bounds, and verify the answer."""
     from drillid.design.design_vector import DesignVectorStudy
 
+    draws = (None if posterior_path is None
+             else _posterior_draws(posterior_path, params, accept_unconverged))
     sampler, executor = _sampler(params, string_path, duration, seed, workers, scheduler,
                                  top_drive=top_drive, start=start)
     try:
         design = _design_variables(variables, bounds, grid, omega, wob_scale, sampler.string)
-        study = DesignVectorStudy(threshold=threshold, risk=risk, confidence=confidence,
-                                  gamma_max=gamma_max, samples=samples, objective=objective,
-                                  variables=design)
+
+        def new_study() -> DesignVectorStudy:
+            return DesignVectorStudy(threshold=threshold, risk=risk, confidence=confidence,
+                                     gamma_max=gamma_max, samples=samples, objective=objective,
+                                     variables=design)
+
+        study = new_study()
         study.fit(sampler, progress=lambda message: click.echo(message, err=True))
+        result = study.to_dict()
+        if draws is not None:
+            result = _posterior_design(result, draws, posterior_path, etas_per_draw, sampler,
+                                       executor, new_study())
+            study = result.pop("_study")
     finally:
         executor.close()
-    result = study.to_dict()
     if json_path is not None:
         write_json(json_path, result)
     if report_dir is not None:
@@ -229,6 +284,42 @@ def robust_design(params: Path, string_path: Path,
         click.echo(f"verified with {verification['samples']} fresh realizations: "
                    f"{verification['severe']} severe, P <= {verification['p_high']:.3f}, "
                    f"mean gamma {verification['gamma_mean']:.3f}")
+    if draws is not None:
+        click.echo(describe_posterior(result))
+
+
+def _posterior_design(point: dict[str, Any], draws: Any, path: Path, etas_per_draw: int,
+                      sampler: Any, executor: Any, study: Any) -> dict[str, Any]:
+    """robust-design over the posterior draws and eta; ``point`` is the point estimate's."""
+    from drillid.design.posterior import PosteriorSampler, risk_sources
+
+    drawn = PosteriorSampler(draws, etas_per_draw, parameters=sampler.parameters,
+                             string=sampler.string, duration=sampler.duration,
+                             root_seed=sampler.root_seed, executor=executor,
+                             step_speeds=sampler.step_speeds, start=sampler.start)
+    study.fit(drawn, progress=lambda message: click.echo(f"posterior: {message}", err=True))
+    result = study.to_dict()
+    moved = None
+    sources = None
+    if study.x_ is not None:
+        n = study.samples + study.verify_samples
+        sources = risk_sources(study.gammas(drawn, study.x_, n), drawn.groups(n),
+                               study.threshold)
+        if point["design"] is not None:
+            moved = {name: result["design"][name] - point["design"][name]
+                     for name in result["design"]}
+    result["point_estimate"] = {key: point[key] for key in (
+        "status", "message", "design", "verification", "realizations")}
+    result["posterior"] = {
+        "file": str(path), "draws": draws.n, "draws_used": len(drawn.draws_used),
+        "etas_per_draw": etas_per_draw, "converged": draws.converged,
+        "method": draws.metadata.get("method"), "not_drawn": draws.metadata.get("not_drawn"),
+        "moved": moved,
+        "moved_rad_s": None if moved is None else moved["omega"],
+        "risk_sources": sources,
+    }
+    result["_study"] = study
+    return result
 
 
 def _design_variables(variables: str, bounds: str | None, grid: str | None,
@@ -299,6 +390,66 @@ def describe_bistable(result: dict[str, Any]) -> str:
                "not called safe (--start steady accepts them)")
     return (f"bistable at {listed} rad/s: steady rotation and stick-slip coexist (at "
             f"{speeds[0]:g} rad/s {runs}); {verdict}")
+
+
+def _posterior_speed(point: dict[str, Any], draws: Any, path: Path, etas_per_draw: int,
+                     sampler: Any, executor: Any, search: Any) -> dict[str, Any]:
+    """robust-speed over the posterior draws and eta; ``point`` is the point estimate's."""
+    from drillid.design.posterior import PosteriorSampler, risk_sources
+
+    drawn = PosteriorSampler(draws, etas_per_draw, parameters=sampler.parameters,
+                             string=sampler.string, duration=sampler.duration,
+                             root_seed=sampler.root_seed, executor=executor,
+                             step_speeds=sampler.step_speeds, start=sampler.start)
+    search.fit(drawn, progress=lambda message: click.echo(f"posterior: {message}", err=True))
+    result = search.to_dict(deterministic_threshold=point["deterministic_threshold"])
+    for key in ("deterministic", "psd_scale_study", "start", "deterministic_start"):
+        result[key] = point[key]
+    low, high = search.omega_range
+    at = search.omega_star_ if search.omega_star_ is not None else high
+    n = (search.p_at_omega_star_ or {}).get("samples") or search.max_samples
+    moved = (None if search.omega_star_ is None or point["omega_star"] is None
+             else search.omega_star_ - point["omega_star"])
+    result["point_estimate"] = {key: point[key] for key in (
+        "omega_star", "omega_star_low", "omega_star_high", "p_at_omega_star", "status",
+        "message", "realizations")}
+    result["posterior"] = {
+        "file": str(path), "draws": draws.n, "draws_used": len(drawn.draws_used),
+        "etas_per_draw": etas_per_draw, "converged": draws.converged,
+        "method": draws.metadata.get("method"), "not_drawn": draws.metadata.get("not_drawn"),
+        "moved_rad_s": moved,
+        "risk_sources": {"omega": at, **risk_sources(drawn.gammas(at, int(n)),
+                                                     drawn.groups(int(n)), search.threshold)},
+    }
+    return result
+
+
+def describe_posterior(result: dict[str, Any]) -> str:
+    """Lines on the point estimate's answer, how far the posterior moved it, and where the
+    risk at the answer comes from."""
+    posterior, point = result["posterior"], result["point_estimate"]
+    sources = posterior["risk_sources"]
+    lines = [f"with the point estimate alone (eta only): {point['message']}"]
+    if posterior["moved_rad_s"] is not None:
+        lines.append(f"the parameters' uncertainty moves the answer by "
+                     f"{posterior['moved_rad_s']:+.3g} rad/s")
+    if sources is None:
+        return "\n".join([*lines, "the posterior design found no answer to split the risk at"])
+    severe = sources["severe"]
+    if severe["parameters"] is None:
+        share = "cannot be split (" + severe["note"] + ")"
+    else:
+        share = (f"{100 * severe['parameters']:.0f} % of its variance comes from the "
+                 f"parameters, {100 * severe['eta']:.0f} % from eta")
+    gamma = sources["gamma"]
+    gamma_share = ("" if gamma["parameters"] is None else
+                   f"; of gamma's variance {100 * gamma['parameters']:.0f} % from the parameters")
+    where = (f"at {sources['omega']:g} rad/s" if "omega" in sources
+             else "at the answer")
+    lines.append(f"{where}: P(severe) {sources['p_hat']:.3f} over "
+                 f"{sources['realizations']} realizations ({sources['draws']} draws x "
+                 f"{sources['etas_per_draw']} etas); {share}{gamma_share}")
+    return "\n".join(lines)
 
 
 def describe_deterministic(deterministic: dict[str, Any], threshold: float, high: float) -> str:

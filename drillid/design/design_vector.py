@@ -165,6 +165,10 @@ class DesignVectorStudy:
     def names(self) -> list[str]:
         return [variable.name for variable in self.variables_]
 
+    def gammas(self, sampler, point: np.ndarray, n: int) -> np.ndarray:
+        """Gamma of realizations 0..n-1 at the design ``point`` (common random numbers)."""
+        return self._gammas(sampler, point, n)
+
     def _gammas(self, sampler, point: np.ndarray, n: int) -> np.ndarray:
         """Gamma of realizations 0..n-1 at the design ``point`` (common random numbers)."""
         values = dict(zip(self.names, (float(v) for v in point), strict=True))

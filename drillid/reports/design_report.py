@@ -59,6 +59,9 @@ def write_design_report(path: str | Path, params: str | Path, string_path: str |
                               verify_samples=60 if quick else 200, objective="max-rop")
     study.fit(sampler())
     design_map(study, figures / "design_map.png")
+    from drillid.reports.design_posterior import posterior_cases
+
+    posterior_lines = posterior_cases(executor, quick, say)
 
     def star(search):
         if search.status_ == "none":
@@ -150,6 +153,7 @@ def write_design_report(path: str | Path, params: str | Path, string_path: str |
         "",
         "![design map](figures/design_map.png)",
         "",
+        *posterior_lines,
         "## Reproduce",
         "",
         "```bash",

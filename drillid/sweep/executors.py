@@ -76,7 +76,7 @@ def run_task(spec: SimulationSpec, task: Task) -> tuple[int, list[dict[str, Any]
     rows = []
     for omega_index, omega, sample in task.items:
         seed = realization_seed(spec.root_seed, omega_index, sample)
-        outcome = simulator.realization(omega, spec.duration, seed)
+        outcome = spec.realize(simulator, omega, sample, seed)
         row = outcome.to_dict()
         row.update(omega_index=omega_index, omega=float(omega), sample=sample,
                    seed=seed_label(spec.root_seed, omega_index, sample))

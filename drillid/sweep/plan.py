@@ -42,7 +42,11 @@ from drillid.simulate.convergence import (
 )
 from drillid.simulate.metrics import STICK_THRESHOLD_RAD_S
 from drillid.simulate.start import DEFAULT_START, get_start
-from drillid.simulate.stochastic import MONTE_CARLO_MAX_ITER, StochasticSimulator
+from drillid.simulate.stochastic import (
+    MONTE_CARLO_MAX_ITER,
+    RealizationOutcome,
+    StochasticSimulator,
+)
 
 __all__ = ["SweepConfig", "Task", "omega_grid", "seed_label", "make_tasks"]
 
@@ -277,6 +281,12 @@ class SimulationSpec:
     max_iter: int
     key: str
     start: str = DEFAULT_START
+
+    def realize(self, simulator: StochasticSimulator, omega: float, sample: int,
+                seed: Any) -> RealizationOutcome:
+        """Realization ``sample`` at ``omega`` on the worker's ``simulator`` (a spec that
+        varies the parameters from realization to realization overrides this)."""
+        return simulator.realization(omega, self.duration, seed)
 
     def build(self) -> StochasticSimulator:
         return StochasticSimulator(
