@@ -12,10 +12,20 @@ On a Dask cluster the executor first warms every connected worker (:func:`warm_w
 through ``Client.run``): the worker compiles the kernels, or loads them from its machine's cache,
 before any task arrives, and reports how (:attr:`DaskExecutor.build_info`). The compiler holds a
 lock per library, so the workers of one machine compile it once between them.
+
+A Dask nanny starts its workers with ``MALLOC_TRIM_THRESHOLD_=65536``. Any such variable turns
+off glibc's dynamic mmap threshold, so every array of a realization over 128 kB was mapped and
+unmapped again: some 360 000 page faults per 80 realizations, a third more CPU time per
+realization than in the local pool (Dask / local throughput per worker 0.59 in benchmark B2).
+A worker whose environment fixed the thresholds therefore sets them to the values glibc's own
+adjustment reaches (:func:`tune_allocator`); nothing computed changes, only where the memory
+comes from.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import gc
 import logging
 import multiprocessing
@@ -42,6 +52,7 @@ __all__ = [
     "SerialExecutor",
     "available_cores",
     "run_task",
+    "tune_allocator",
     "warm_worker",
 ]
 
@@ -58,10 +69,56 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+#: Environment variables that fix glibc's malloc thresholds (and so turn off its dynamic mmap
+#: threshold); Dask's nanny sets the first for its workers.
+MALLOC_ENVIRONMENT = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_", "MALLOC_TOP_PAD_",
+                      "MALLOC_MMAP_MAX_")
+#: glibc's ceiling of its dynamic mmap threshold on 64-bit systems (DEFAULT_MMAP_THRESHOLD_MAX)
+#: and the trim threshold it pairs with it (twice that) [bytes].
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024
+TRIM_THRESHOLD_BYTES = 2 * MMAP_THRESHOLD_BYTES
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # mallopt parameters of <malloc.h>
+_ALLOCATOR: dict[str, bool] = {}
+
+
+def tune_allocator() -> bool:
+    """Give a worker whose environment fixed glibc's malloc thresholds the dynamic values back.
+
+    Under ``MALLOC_TRIM_THRESHOLD_`` (set by Dask's nanny) glibc maps every allocation over
+    128 kB with ``mmap`` and unmaps it on free, so the arrays a realization allocates cost a page
+    fault per page each time. This sets the mmap threshold to 32 MB and the trim threshold to
+    64 MB, where glibc's dynamic adjustment ends without the variable (the local pool's
+    workers). Done once per process; a no-op without such a variable or without glibc.
+
+    Returns
+    -------
+    bool
+        True when the thresholds were set (now or by an earlier call in this process).
+    """
+    if "done" in _ALLOCATOR:
+        return _ALLOCATOR["done"]
+    tuned = False
+    if any(name in os.environ for name in MALLOC_ENVIRONMENT):
+        try:
+            libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+            mallopt = libc.mallopt
+        except (OSError, AttributeError):  # not glibc (macOS, musl without mallopt)
+            mallopt = None
+        if mallopt is not None:
+            tuned = bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
+                mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+            logger.debug("malloc thresholds %s: mmap %d, trim %d bytes",
+                         "set" if tuned else "not set", MMAP_THRESHOLD_BYTES,
+                         TRIM_THRESHOLD_BYTES)
+    _ALLOCATOR["done"] = tuned
+    return tuned
+
+
 def worker_simulator(spec: SimulationSpec) -> StochasticSimulator:
     """The calling thread's simulator for ``spec`` (built once, then reused)."""
     cache = getattr(_SIMULATORS, "cache", None)
     if cache is None:
+        tune_allocator()  # first use in this thread: a Dask worker that joined after the warm-up
         cache = _SIMULATORS.cache = {}
     if spec.key not in cache:
         cache[spec.key] = spec.build()
@@ -91,9 +148,11 @@ def warm_worker(spec: SimulationSpec) -> dict[str, Any]:
         ``host``, ``pid``, ``compiled`` (True when this process ran the C compiler, False when
         it loaded the library from its machine's cache), ``seconds`` (wall time of this call),
         ``library`` (file name, the same on every machine for one kernel structure) and
-        ``cache_dir`` (the folder holding it, :func:`drillid.toolchain.kernel_cache_dir`).
+        ``cache_dir`` (the folder holding it, :func:`drillid.toolchain.kernel_cache_dir`) and
+        ``allocator_tuned`` (:func:`tune_allocator`).
     """
     started = time.perf_counter()
+    tuned = tune_allocator()
     compiled = worker_simulator(spec).simulator.compiled
     _settle_heap()
     return {
@@ -103,6 +162,7 @@ def warm_worker(spec: SimulationSpec) -> dict[str, Any]:
         "seconds": time.perf_counter() - started,
         "library": compiled.path.name,
         "cache_dir": str(compiled.path.parent),
+        "allocator_tuned": tuned,
     }
 
 

@@ -65,6 +65,9 @@ def test_the_workers_of_one_machine_compile_the_kernels_once(cluster):
     assert {entry["cache_dir"] for entry in build} == {str(cluster.cache_dir)}
     [library] = {entry["library"] for entry in build}
     assert (cluster.cache_dir / library).is_file()
+    # The nanny's MALLOC_TRIM_THRESHOLD_ turned glibc's dynamic mmap threshold off: every
+    # worker set the thresholds back (a third of a realization's CPU time went to page faults).
+    assert all(entry["allocator_tuned"] for entry in build), build
 
 
 def test_local_pool_and_dask_cluster_equal_the_serial_result(tmp_path, small_config, cluster):

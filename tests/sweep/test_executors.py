@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import subprocess
+import sys
 
 import pandas as pd
 import pytest
@@ -50,3 +54,19 @@ def test_resume_with_more_samples_extends_the_sweep(tmp_path, small_config):
     reference = run_sweep(small_config(samples=3), tmp_path / "ref", SerialExecutor(),
                           progress=False)
     pd.testing.assert_frame_equal(second.table, reference.table, check_exact=True)
+
+
+@pytest.mark.parametrize("environment, tuned", [({}, False),
+                                                ({"MALLOC_TRIM_THRESHOLD_": "65536"}, True)])
+def test_allocator_is_tuned_only_where_the_environment_fixed_its_thresholds(environment, tuned):
+    """A Dask nanny's MALLOC_TRIM_THRESHOLD_ gets glibc's dynamic values back; a process
+    without such a variable (the local pool's workers) is left alone. In a fresh interpreter,
+    so this test process's allocator is untouched."""
+    if not sys.platform.startswith("linux"):
+        pytest.skip("glibc's mallopt")
+    script = ("import json\nfrom drillid.sweep.executors import tune_allocator\n"
+              "print(json.dumps([tune_allocator(), tune_allocator()]))")
+    env = {name: value for name, value in os.environ.items() if not name.startswith("MALLOC_")}
+    output = subprocess.run([sys.executable, "-c", script], env={**env, **environment},
+                            capture_output=True, text=True, check=True).stdout
+    assert json.loads(output.splitlines()[-1]) == [tuned, tuned]
