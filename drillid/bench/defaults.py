@@ -88,6 +88,6 @@ def run(quick: bool = False) -> dict[str, Any]:
                      "ok": result["default_error"] <= TARGET})
         rows.append({"metric": f"{label}: scipy Savitzky-Golay baseline",
                      "value": round(100 * result["baseline_error"], 3), "unit": "%",
-                     "target": "", "ok": True})
+                     "target": "-", "ok": None})
     return {"case": "DEFAULTS", "duration_s": duration, "twins": results, "rows": rows,
             "description": __doc__.split("\n\n", 1)[1].strip() if __doc__ else ""}

@@ -22,6 +22,8 @@ from __future__ import annotations
 import time as timer
 from typing import Any
 
+from drillid.bench import judge_timing
+
 TARGET_RATIO = 40.0
 OMEGA = 12.6
 
@@ -64,9 +66,9 @@ def run(quick: bool = False) -> dict[str, Any]:
     rows = [
         {"metric": f"--discover wall time ({len(record.frame)} samples, {nulls} nulls)",
          "value": discover_s, "unit": "s", "target": "-", "ok": None},
-        {"metric": "ratio to the hand-written reference run (paper scheme in C, 2000 s)",
-         "value": ratio, "unit": "x", "target": f"<= {TARGET_RATIO:g}",
-         "ok": ratio <= TARGET_RATIO},
+        judge_timing({"metric": "ratio to the hand-written reference run (paper scheme in C, "
+                                "2000 s)", "value": ratio, "unit": "x",
+                      "target": f"<= {TARGET_RATIO:g}", "ok": ratio <= TARGET_RATIO}, quick),
         {"metric": "ratio to drillid's default simulation of 2000 s", "value":
          discover_s / simulation_s, "unit": "x", "target": "-", "ok": None},
         {"metric": "starting model's fit (diagnose's baseline, not timed above)",

@@ -12,6 +12,8 @@ Field string, 100 elements, m = 10 modes, top speed 12.6 rad/s, the paper's hyst
   kernels and driver);
 * compile time cold (empty cache) and cached, and each run's gamma and period against a
   converged reference (``paper`` at dt = 0.064 ms).
+
+Quick: 200 s simulated, the timing rows not judged.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import os
 import tempfile
 import time
 
+from drillid.bench import judge_timing
 from drillid.bench.paper_loop import run_paper_reference
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
@@ -107,18 +110,21 @@ def run(quick: bool = False) -> dict:
     speedup = independent.wall_s / default["wall_s"]
     scale = 2000.0 / duration  # targets are per 2000 s simulated
     rows = [
-        {"metric": f"{DEFAULT_SCHEME} (dt = {default['dt_s'] * 1e3:g} ms, auto) wall per 2000 s",
-         "value": default["wall_s"] * scale, "unit": "s", "target": f"<= {TARGET_DEFAULT_S}",
-         "ok": default["wall_s"] * scale <= TARGET_DEFAULT_S},
+        judge_timing({"metric": f"{DEFAULT_SCHEME} (dt = {default['dt_s'] * 1e3:g} ms, auto) "
+                                "wall per 2000 s", "value": default["wall_s"] * scale,
+                      "unit": "s", "target": f"<= {TARGET_DEFAULT_S}",
+                      "ok": default["wall_s"] * scale <= TARGET_DEFAULT_S}, quick),
         {"metric": "reference: paper scheme hand-written in C, wall per 2000 s",
-         "value": independent.wall_s * scale, "unit": "s", "target": "-", "ok": True},
-        {"metric": "speed-up default / hand-written reference", "value": speedup,
-         "unit": "x", "target": f">= {TARGET_SPEEDUP:g}", "ok": speedup >= TARGET_SPEEDUP},
-        {"metric": "drillid paper scheme wall per 2000 s", "value": paper["wall_s"] * scale,
-         "unit": "s", "target": f"<= {TARGET_PAPER_S}",
-         "ok": paper["wall_s"] * scale <= TARGET_PAPER_S},
+         "value": independent.wall_s * scale, "unit": "s", "target": "-", "ok": None},
+        judge_timing({"metric": "speed-up default / hand-written reference", "value": speedup,
+                      "unit": "x", "target": f">= {TARGET_SPEEDUP:g}",
+                      "ok": speedup >= TARGET_SPEEDUP}, quick),
+        judge_timing({"metric": "drillid paper scheme wall per 2000 s",
+                      "value": paper["wall_s"] * scale, "unit": "s",
+                      "target": f"<= {TARGET_PAPER_S}",
+                      "ok": paper["wall_s"] * scale <= TARGET_PAPER_S}, quick),
         {"metric": f"{DEFAULT_SCHEME} residual evaluations per step",
-         "value": default["evaluations_per_step"], "unit": "-", "target": "-", "ok": True},
+         "value": default["evaluations_per_step"], "unit": "-", "target": "-", "ok": None},
     ]
     for name, entry in schemes.items():
         for quantity in ("gamma", "period"):
@@ -127,8 +133,8 @@ def run(quick: bool = False) -> dict:
                          "unit": "%", "target": f"abs <= {100 * TARGET_ACCURACY}",
                          "ok": abs(error) <= TARGET_ACCURACY})
     rows += [
-        {"metric": "compile, cold", "value": cold, "unit": "s", "target": "", "ok": True},
-        {"metric": "compile, cached", "value": cached, "unit": "s", "target": "", "ok": True},
+        {"metric": "compile, cold", "value": cold, "unit": "s", "target": "-", "ok": None},
+        {"metric": "compile, cached", "value": cached, "unit": "s", "target": "-", "ok": None},
     ]
     return {
         "case": "B1",

@@ -14,6 +14,8 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from drillid.bench import judge_timing
+
 TARGET_SECONDS = 10.0
 N_SAMPLES = 30_000
 
@@ -41,13 +43,13 @@ def run(quick: bool = False) -> dict[str, Any]:
     rows = [
         {"metric": "fitted samples", "value": used, "unit": "samples",
          "target": f">= {n_samples}", "ok": used >= n_samples},
-        {"metric": "law fit wall time", "value": round(wall, 3), "unit": "s",
-         "target": f"<= {TARGET_SECONDS:g}", "ok": wall <= TARGET_SECONDS or quick},
+        judge_timing({"metric": "law fit wall time", "value": round(wall, 3), "unit": "s",
+                      "target": f"<= {TARGET_SECONDS:g}", "ok": wall <= TARGET_SECONDS}, quick),
         {"metric": "share of wall time inside Ipopt calls", "value": round(inside, 3),
          "unit": "1", "target": ">= 0.5", "ok": inside >= 0.5},
         {"metric": "share of Ipopt time evaluating NLP functions",
          "value": round(fit.evaluation_seconds_ / max(fit.ipopt_seconds_, 1e-12), 3),
-         "unit": "1", "target": "", "ok": True},
+         "unit": "1", "target": "-", "ok": None},
         {"metric": "Ipopt status", "value": fit.ipopt_status_, "unit": "", "target":
          "Solve_Succeeded", "ok": fit.ipopt_status_ == "Solve_Succeeded"},
         {"metric": "law curve error, 1.5-25 rad/s, both branches", "value":
@@ -56,7 +58,7 @@ def run(quick: bool = False) -> dict[str, Any]:
         # against b5): their errors are shown, the curve is what is asserted.
         {"metric": "largest relative error of one parameter b0..b5, beta1", "value":
          round(max(v for k, v in relative.items() if k != "beta2"), 4), "unit": "1",
-         "target": "", "ok": True},
+         "target": "-", "ok": None},
     ]
     return {"case": "LAWFIT", "n_samples": used, "wall_s": wall, "ipopt_s": fit.ipopt_seconds_,
             "evaluation_s": fit.evaluation_seconds_, "build_s": fit.build_seconds_,

@@ -39,7 +39,8 @@ from drillid.model.string import StringDescription
 from drillid.simulate.metrics import ResponseMetrics, analyse
 from drillid.toolchain import build_shared_library, find_compiler, kernel_cache_dir
 
-__all__ = ["CFLAGS", "PaperReferenceResult", "load_library", "run_paper_reference"]
+__all__ = ["CFLAGS", "REFERENCE_DURATION_S", "REFERENCE_OMEGA", "PaperReferenceResult",
+           "load_library", "reference_run_seconds", "run_paper_reference"]
 
 #: Compiler flags of the reference library (``-lm`` is added at the end of the command).
 CFLAGS = ("-O2", "-fPIC", "-shared")
@@ -49,6 +50,11 @@ LAW_ORDER = ("b0", "b1", "b2", "b3", "b4", "b5", "beta1", "beta2")
 N_STATS = 4
 #: Cache subfolder of the compiled reference, beside drillid's own kernels.
 CACHE_FOLDER = "bench_paper_loop"
+
+#: B1's reference run, the yardstick of the other cases' ratios: the field string from rest at
+#: this top speed [rad/s] for this simulated time [s], the paper's law at its printed values.
+REFERENCE_OMEGA = 12.6
+REFERENCE_DURATION_S = 2000.0
 
 STATUS_OK, STATUS_NO_CONVERGENCE, STATUS_BLOWUP, STATUS_NONFINITE, STATUS_BAD_ALLOC = range(5)
 
@@ -278,3 +284,30 @@ def run_paper_reference(
         evaluations_per_step=float(stats[0]) / max(steps, 1),
         max_evaluations_in_step=int(stats[1]),
     )
+
+
+def reference_run_seconds(repeats: int = 3) -> float:
+    """Wall time of B1's reference run [s]: best of ``repeats`` after an untimed warm-up.
+
+    The run is :data:`REFERENCE_DURATION_S` of the field string at :data:`REFERENCE_OMEGA`
+    with the paper's law (:func:`run_paper_reference`, hand-written C, the paper's step). Cases
+    that express a command's wall time as a multiple of it measure it in the same run.
+
+    Parameters
+    ----------
+    repeats
+        Timed runs; the fastest is returned (the least disturbed by other load).
+
+    Returns
+    -------
+    float
+        Seconds of the fastest run.
+    """
+    from drillid.model.params_io import ModelParameters
+    from drillid.resources import FIELD_STRING, resource_path
+
+    string = StringDescription.from_toml(resource_path(FIELD_STRING))
+    values = ModelParameters.paper().values
+    run_paper_reference(string, values, REFERENCE_OMEGA, 10.0)  # compile, load and warm up
+    return min(run_paper_reference(string, values, REFERENCE_OMEGA, REFERENCE_DURATION_S).wall_s
+               for _ in range(max(int(repeats), 1)))

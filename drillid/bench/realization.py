@@ -214,7 +214,7 @@ def _rows_of_speed(measured: dict[str, Any], scale: float, modes: int) -> list[d
         rows.append({"metric": f"{label}: {STAGE_LABELS[name]}", "value": value * scale,
                      "unit": "s / 2000-s run", "target": "> 0", "ok": value > 0})
         rows.append({"metric": f"{label}: {STAGE_LABELS[name]}, share", "value": shares[name],
-                     "unit": "-", "target": "-", "ok": value > 0})
+                     "unit": "-", "target": "-", "ok": None})
     share_sum = sum(shares.values())
     kernel_per_step = stages["kernel"] / measured["steps"]
     per_mode_step_ns = kernel_per_step / modes * 1e9
@@ -224,15 +224,16 @@ def _rows_of_speed(measured: dict[str, Any], scale: float, modes: int) -> list[d
         {"metric": f"{label}: sum of shares", "value": share_sum, "unit": "-",
          "target": f"1 +- {SHARE_TOLERANCE:g}", "ok": abs(share_sum - 1.0) <= SHARE_TOLERANCE},
         {"metric": f"{label}: residual evaluations per step (Newton, median)",
-         "value": measured["evaluations_per_step"], "unit": "-", "target": "-", "ok": True},
+         "value": measured["evaluations_per_step"], "unit": "-", "target": "-", "ok": None},
         {"metric": f"{label}: residual evaluations, largest in one step",
-         "value": measured["max_evaluations_in_step"], "unit": "-", "target": "-", "ok": True},
+         "value": measured["max_evaluations_in_step"], "unit": "-", "target": "-", "ok": None},
         {"metric": f"{label}: kernel per step", "value": kernel_per_step * 1e6, "unit": "us",
-         "target": "-", "ok": kernel_per_step > 0},
-        {"metric": f"{label}: floor, kernel per mode-step", "value": per_mode_step_ns,
-         "unit": "ns", "target": f"floor ~{FLOOR_NS_PER_MODE_STEP:g}", "ok": True},
+         "target": "-", "ok": None},
+        {"metric": f"{label}: floor, kernel per mode-step (floor ~"
+                   f"{FLOOR_NS_PER_MODE_STEP:g} ns)", "value": per_mode_step_ns,
+         "unit": "ns", "target": "-", "ok": None},
         {"metric": f"{label}: floor, kernel / floor", "value": per_mode_step_ns
-         / FLOOR_NS_PER_MODE_STEP, "unit": "x", "target": "-", "ok": True},
+         / FLOOR_NS_PER_MODE_STEP, "unit": "x", "target": "-", "ok": None},
     ]
     return rows
 
@@ -269,8 +270,9 @@ def run(quick: bool = False) -> dict:
                                          Path(folder)))
     load_end = os.getloadavg()[0]
     rows = [row for measured in speeds for row in _rows_of_speed(measured, scale, modes)]
-    rows.append({"metric": "load average (start, end)", "value": f"{load_start:.1f},{load_end:.1f}",
-                 "unit": "-", "target": f"< {available_cores()} for timing", "ok": True})
+    rows.append({"metric": f"load average (start, end; timings meaningful below "
+                           f"{available_cores()})", "value": f"{load_start:.1f},{load_end:.1f}",
+                 "unit": "-", "target": "-", "ok": None})
     return {"rows": rows, "quick": quick, "duration_s": duration, "batch": batch,
             "repeats": repeats, "modes": modes, "dt_s": stochastic.simulator.dt,
             "scale_to_2000_s": scale, "speeds": speeds, "load_average": [load_start, load_end]}

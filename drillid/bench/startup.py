@@ -14,7 +14,7 @@ The modules each command's module imports that are slow to import (plotting, sta
 signal processing, dataframes, Dask) are listed: none, when every one is imported where it is
 used.
 
-Quick: two repeats instead of five (indicative only).
+Quick: two repeats instead of five, the two ratios not judged.
 """
 
 from __future__ import annotations
@@ -26,6 +26,8 @@ import tempfile
 import time as timer
 from pathlib import Path
 from typing import Any
+
+from drillid.bench import judge_timing
 
 HELP_TARGET = 4.0
 SIMULATE_TARGET = 8.0
@@ -77,11 +79,13 @@ def run(quick: bool = False) -> dict[str, Any]:
     rows = [
         {"metric": "python -c 'import numpy'", "value": numpy_s, "unit": "s", "target": "-",
          "ok": None},
-        {"metric": "drillid --help / numpy import", "value": help_ratio, "unit": "x",
-         "target": f"<= {HELP_TARGET:g}", "ok": help_ratio <= HELP_TARGET},
-        {"metric": "drillid simulate --omega 12.6 --duration 20, end to end / numpy import",
-         "value": simulate_ratio, "unit": "x", "target": f"<= {SIMULATE_TARGET:g}",
-         "ok": simulate_ratio <= SIMULATE_TARGET},
+        judge_timing({"metric": "drillid --help / numpy import", "value": help_ratio,
+                      "unit": "x", "target": f"<= {HELP_TARGET:g}",
+                      "ok": help_ratio <= HELP_TARGET}, quick),
+        judge_timing({"metric": "drillid simulate --omega 12.6 --duration 20, end to end / "
+                                "numpy import", "value": simulate_ratio, "unit": "x",
+                      "target": f"<= {SIMULATE_TARGET:g}",
+                      "ok": simulate_ratio <= SIMULATE_TARGET}, quick),
     ]
     for module, loaded in imports.items():
         rows.append({"metric": f"{module} imports ({', '.join(DEFERRED)})",

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from drillid.bench import judge_timing
 from drillid.sweep.executors import available_cores
 
 STUDY_TARGET_S = 300.0
@@ -120,27 +121,27 @@ def run(quick: bool = False) -> dict:
     load_end = os.getloadavg()[0]
     realizations = len(table)
     rows = [
-        {"metric": f"full study wall, end to end ({realizations} x {duration:g} s)",
-         "value": wall, "unit": "s", "target": f"<= {STUDY_TARGET_S:g}",
-         "ok": wall <= STUDY_TARGET_S or quick},
+        judge_timing({"metric": f"full study wall, end to end ({realizations} x {duration:g} s)",
+                      "value": wall, "unit": "s", "target": f"<= {STUDY_TARGET_S:g}",
+                      "ok": wall <= STUDY_TARGET_S}, quick),
         {"metric": "step chosen by accuracy", "value": 1e3 * chosen_dt, "unit": "ms",
-         "target": "-", "ok": True},
+         "target": "-", "ok": None},
         {"metric": "2000-s realizations per second (2 workers)",
          "value": realizations * duration / 2000.0 / wall, "unit": "1/s", "target": "-",
-         "ok": True},
+         "ok": None},
         {"metric": f"peak memory, command + {workers} workers (upper bound)",
          "value": memory_bound, "unit": "MB", "target": f"<= {MEMORY_TARGET_MB:g}",
          "ok": memory_bound <= MEMORY_TARGET_MB},
         {"metric": f"pairs with gamma within {100 * GAMMA_CHANGE_TARGET:g} % of dt = "
                    f"{1e3 * FORMER_DT:g} ms ({len(paired)} pairs)", "value": 100 * regular,
-         "unit": "%", "target": "-", "ok": True},
+         "unit": "%", "target": "-", "ok": None},
         {"metric": "pairs crossing gamma = 0.5 between the two steps", "value": flips,
-         "unit": "-", "target": "-", "ok": True},
+         "unit": "-", "target": "-", "ok": None},
         {"metric": "largest change of mean gamma or P(gamma > 0.5) per speed, over max(study "
                    "95 % half-width, 2 paired SE)", "value": worst_ratio, "unit": "-",
          "target": "<= 1", "ok": worst_ratio <= 1.0},
-        {"metric": "load average (start, end)", "value": f"{load_start:.1f},{load_end:.1f}",
-         "unit": "-", "target": f"< {workers} for timing", "ok": True},
+        {"metric": f"load average (start, end; timings meaningful below {workers})",
+         "value": f"{load_start:.1f},{load_end:.1f}", "unit": "-", "target": "-", "ok": None},
     ]
     return {"rows": rows, "quick": quick, "wall_s": wall, "realizations": realizations,
             "duration_s": duration, "dt_s": chosen_dt, "peak_memory_mb": memory_bound,

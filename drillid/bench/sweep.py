@@ -5,12 +5,14 @@ process, so other load on the machine does not distort it), a measured sub-sweep
 pool on 1 and 2 workers (wall time; their ratio is the scaling), the paper's full study
 (22 speeds x 500 samples x 2000 s) projected from the 2-worker sub-sweep (its work rate plus
 its measured start-up and summary time), the same sub-sweep on a Dask LocalCluster of 2 worker
-processes (1 thread each; realizations per second per worker beside the local pool's, and their
-ratio: the cost of sending tasks through a scheduler, as on a cluster of several machines), and
-the peak resident memory of the benchmark process plus its workers. The load average is reported
-because wall-time ratios are only meaningful on an otherwise idle machine, and the scaling of a
-pure-Python burn on two processes beside the sweep's: the hardware's own ceiling at that moment
-(two vCPUs are not always two free cores).
+processes (1 thread each, timed like the local pool: the faster of two passes of warm workers;
+realizations per second per worker beside the local pool's, and their ratio, target >= 0.9:
+the cost of sending tasks through a scheduler, as on a cluster of several machines; and whether
+its rows equal the local pool's bit for bit), and the peak resident memory of the benchmark
+process plus its workers. The load average is reported because wall-time ratios are only
+meaningful on an otherwise idle machine, and the scaling of a pure-Python burn on two
+processes beside the sweep's: the hardware's own ceiling at that moment (two vCPUs are not
+always two free cores); neither has a target. Quick: shorter runs, the timing rows not judged.
 """
 
 from __future__ import annotations
@@ -22,11 +24,12 @@ import tempfile
 import time
 from pathlib import Path
 
+from drillid.bench import judge_timing
 from drillid.model.gaussian import realization_seed
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
 from drillid.resources import FIELD_STRING, PAPER_PARAMETERS, resource_path
-from drillid.sweep.executors import DaskExecutor, LocalExecutor, available_cores
+from drillid.sweep.executors import DaskExecutor, Executor, LocalExecutor, available_cores
 from drillid.sweep.plan import (
     SimulationSpec,
     SweepConfig,
@@ -43,6 +46,8 @@ FULL_STUDY_REALIZATIONS = 22 * 500
 FULL_STUDY_TARGET_S = 300.0
 SCALING_TARGET = 1.85
 MEMORY_TARGET_MB = 1024.0
+#: Dask LocalCluster / local pool, realizations per second per worker (issue 26).
+DASK_RATIO_TARGET = 0.9
 
 
 def _model() -> tuple[ModelParameters, StringDescription]:
@@ -62,9 +67,42 @@ def _peak_memory_mb(workers: int) -> float:
     return (own + workers * child) / 1024.0
 
 
-def _dask_work(spec: SimulationSpec, tasks: list[Task], warm: list[Task], workers: int
-               ) -> tuple[float, list[dict]]:
-    """Wall time of ``tasks`` on a Dask LocalCluster of ``workers`` processes, warmed first."""
+def _children_cpu_s() -> float:
+    """CPU time (user + system) used so far by the living descendants of this process [s].
+
+    The workers of a local pool or of a LocalCluster are such descendants (the cluster's
+    scheduler runs in this process and is not counted): the difference over a pass is the
+    CPU time the workers spent on it, which other load on the machine does not inflate the way
+    it inflates wall time.
+    """
+    import psutil  # a dependency of dask.distributed
+
+    total = 0.0
+    for child in psutil.Process().children(recursive=True):
+        try:
+            times = child.cpu_times()
+        except psutil.Error:  # exited meanwhile
+            continue
+        total += times.user + times.system
+    return total
+
+
+def _timed_pass(executor: Executor, spec: SimulationSpec, tasks: list[Task]
+                ) -> tuple[float, float, list[dict]]:
+    """One pass of ``tasks``: its wall time [s], the workers' CPU time [s] and the rows."""
+    cpu, started = _children_cpu_s(), time.perf_counter()
+    rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
+    return time.perf_counter() - started, _children_cpu_s() - cpu, rows
+
+
+def _dask_work(spec: SimulationSpec, tasks: list[Task], warm: list[Task], workers: int,
+               passes: int = 1) -> tuple[float, float, list[dict], int]:
+    """Wall time of ``tasks`` on a Dask LocalCluster of ``workers`` processes, warmed first.
+
+    Returns the fastest of ``passes`` wall times [s] (as for the local pool) and the workers'
+    CPU time in that pass [s], the rows of the last pass, and how many workers had their malloc
+    thresholds restored by the warm-up (:func:`drillid.sweep.executors.tune_allocator`).
+    """
     from dask.distributed import LocalCluster
 
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
@@ -74,11 +112,20 @@ def _dask_work(spec: SimulationSpec, tasks: list[Task], warm: list[Task], worker
             executor.start(spec)  # every worker loads its kernels before the clock starts
             for _ in executor.map_unordered(spec, warm):
                 pass
-            started = time.perf_counter()
-            rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
-            return time.perf_counter() - started, rows
+            timed = []
+            for _ in range(passes):
+                wall, cpu, rows = _timed_pass(executor, spec, tasks)
+                timed.append((wall, cpu))
+            wall, cpu = min(timed)
+            tuned = sum(bool(entry.get("allocator_tuned")) for entry in executor.build_info or [])
+            return wall, cpu, rows, tuned
         finally:
             executor.close()
+
+
+def _by_position(rows: list[dict]) -> dict[tuple[int, int], str]:
+    """Rows keyed by (omega index, sample), each as the repr of its sorted items."""
+    return {(row["omega_index"], row["sample"]): repr(sorted(row.items())) for row in rows}
 
 
 def _burn(count: int) -> float:
@@ -146,7 +193,7 @@ def run(quick: bool = False) -> dict:
         # worker), so the scaling and the Dask ratio are the sweep's, with its task traffic.
         return make_tasks(sub, items, default_chunk(len(items), workers))
 
-    work = {}
+    work, work_cpu = {}, {}
     for workers in (1, 2):
         pool_tasks = sweep_tasks(workers)
         executor = LocalExecutor(workers)
@@ -156,17 +203,20 @@ def run(quick: bool = False) -> dict:
             pass
         passes = []
         for _ in range(1 if quick else 2):
-            started = time.perf_counter()
-            rows = [row for _, batch in executor.map_unordered(spec, pool_tasks)
-                    for row in batch]
-            passes.append(time.perf_counter() - started)
-        work[workers] = min(passes)
+            wall_pass, cpu_pass, rows = _timed_pass(executor, spec, pool_tasks)
+            passes.append((wall_pass, cpu_pass))
+        work[workers], work_cpu[workers] = min(passes)
         executor.close()
         failed = sum(row["status"] != "ok" for row in rows)
         if failed:
             logger.warning("%d realizations failed in the B2 sub-sweep", failed)
     # The same sub-sweep on a Dask cluster, measured the same way (work phase of warm workers).
-    dask_work, dask_rows = _dask_work(spec, sweep_tasks(2), make_tasks(sub, [(0, 0)] * 4, 1), 2)
+    dask_work, dask_cpu, dask_rows, tuned = _dask_work(spec, sweep_tasks(2),
+                                             make_tasks(sub, [(0, 0)] * 4, 1), 2,
+                                             passes=1 if quick else 2)
+    # Same seeds, same numbers: the Dask rows against the local pool's, bit for bit (repr of
+    # every value, so NaN equals NaN).
+    identical = _by_position(dask_rows) == _by_position(rows)
     failed = sum(row["status"] != "ok" for row in dask_rows)
     if failed:
         logger.warning("%d realizations failed in the B2 Dask sub-sweep", failed)
@@ -183,43 +233,64 @@ def run(quick: bool = False) -> dict:
     local_per_worker = rate_two / 2
     dask_per_worker = realizations * duration / 2000.0 / dask_work / 2
     dask_ratio = dask_per_worker / local_per_worker
+    # Workers' CPU time per 2000-s realization [ms], in the fastest pass of each.
+    local_cpu_ms = 1e3 * work_cpu[2] / (realizations * duration / 2000.0)
+    dask_cpu_ms = 1e3 * dask_cpu / (realizations * duration / 2000.0)
     memory = _peak_memory_mb(2)
     ceiling = hardware_scaling(2_000_000 if quick else 10_000_000)
     load_end = os.getloadavg()[0]
     rows = [
-        {"metric": "throughput (2000-s realizations / s / core, CPU time)",
-         "value": per_core, "unit": "1/s",
-         "target": f">= {FULL_STUDY_REALIZATIONS / FULL_STUDY_TARGET_S / 2:.3g}",
-         "ok": per_core >= FULL_STUDY_REALIZATIONS / FULL_STUDY_TARGET_S / 2},
-        {"metric": "serial loop wall / CPU time", "value": wall / cpu, "unit": "-",
-         "target": "~1 if idle", "ok": True},
+        judge_timing({"metric": "throughput (2000-s realizations / s / core, CPU time)",
+                      "value": per_core, "unit": "1/s",
+                      "target": f">= {FULL_STUDY_REALIZATIONS / FULL_STUDY_TARGET_S / 2:.3g}",
+                      "ok": per_core >= FULL_STUDY_REALIZATIONS / FULL_STUDY_TARGET_S / 2},
+                     quick),
+        {"metric": "serial loop wall / CPU time (~1 when idle)", "value": wall / cpu,
+         "unit": "-", "target": "-", "ok": None},
         {"metric": f"sub-sweep {realizations} x {duration:g} s, 1 worker (work)",
-         "value": work[1], "unit": "s", "target": "-", "ok": True},
+         "value": work[1], "unit": "s", "target": "-", "ok": None},
         {"metric": f"sub-sweep {realizations} x {duration:g} s, 2 workers (work)",
-         "value": work[2], "unit": "s", "target": "-", "ok": True},
+         "value": work[2], "unit": "s", "target": "-", "ok": None},
         {"metric": "sub-sweep, 2 workers, end to end (drillid.sweep.run_sweep)",
-         "value": end_to_end, "unit": "s", "target": "-", "ok": True},
-        {"metric": "scaling 1 -> 2 workers", "value": scaling, "unit": "x",
-         "target": f">= {SCALING_TARGET}", "ok": scaling >= SCALING_TARGET},
-        {"metric": "hardware ceiling: the same pure-Python burn, 2 processes vs 1",
-         "value": ceiling, "unit": "x", "target": "2 on two free cores", "ok": True},
+         "value": end_to_end, "unit": "s", "target": "-", "ok": None},
+        judge_timing({"metric": "scaling 1 -> 2 workers", "value": scaling, "unit": "x",
+                      "target": f">= {SCALING_TARGET}", "ok": scaling >= SCALING_TARGET},
+                     quick),
+        {"metric": "hardware ceiling: the same pure-Python burn, 2 processes vs 1 "
+                   "(2 on two free cores)", "value": ceiling, "unit": "x", "target": "-",
+         "ok": None},
         {"metric": "scaling / hardware ceiling", "value": scaling / ceiling, "unit": "-",
-         "target": "~1", "ok": True},
+         "target": "-", "ok": None},
         {"metric": "local pool, 2 workers: 2000-s realizations / s / worker",
-         "value": local_per_worker, "unit": "1/s", "target": "-", "ok": True},
+         "value": local_per_worker, "unit": "1/s", "target": "-", "ok": None},
         {"metric": "Dask LocalCluster, 2 workers: 2000-s realizations / s / worker",
-         "value": dask_per_worker, "unit": "1/s", "target": "-", "ok": True},
-        {"metric": "Dask / local pool throughput per worker", "value": dask_ratio,
-         "unit": "x", "target": "~1", "ok": True},
-        {"metric": "full study projected (22 x 500 x 2000 s, 2 workers)", "value": projected,
-         "unit": "s", "target": f"<= {FULL_STUDY_TARGET_S:g}",
-         "ok": projected <= FULL_STUDY_TARGET_S},
+         "value": dask_per_worker, "unit": "1/s", "target": "-", "ok": None},
+        judge_timing({"metric": "Dask / local pool throughput per worker", "value": dask_ratio,
+                      "unit": "x", "target": f">= {DASK_RATIO_TARGET:g}",
+                      "ok": dask_ratio >= DASK_RATIO_TARGET}, quick),
+        {"metric": "local pool, 2 workers: workers' CPU time per 2000-s realization",
+         "value": local_cpu_ms, "unit": "ms", "target": "-", "ok": None},
+        {"metric": "Dask LocalCluster, 2 workers: workers' CPU time per 2000-s realization",
+         "value": dask_cpu_ms, "unit": "ms", "target": "-", "ok": None},
+        {"metric": "Dask / local pool workers' CPU time per realization (hardly moved by load)",
+         "value": dask_cpu_ms / local_cpu_ms, "unit": "x", "target": "-", "ok": None},
+        {"metric": "Dask workers with glibc's malloc thresholds restored "
+                   "(drillid.sweep.executors.tune_allocator)", "value": tuned, "unit": "workers",
+         "target": "-", "ok": None},
+        {"metric": "Dask rows identical to the local pool's (same seeds, every column)",
+         "value": "yes" if identical else "no", "unit": "", "target": "yes",
+         "ok": identical},
+        judge_timing({"metric": "full study projected (22 x 500 x 2000 s, 2 workers)",
+                      "value": projected, "unit": "s", "target": f"<= {FULL_STUDY_TARGET_S:g}",
+                      "ok": projected <= FULL_STUDY_TARGET_S}, quick),
         {"metric": "peak memory (process + 2 workers)", "value": memory, "unit": "MB",
          "target": f"<= {MEMORY_TARGET_MB:g}", "ok": memory <= MEMORY_TARGET_MB},
-        {"metric": "load average (start, end)", "value": f"{load_start:.1f},{load_end:.1f}",
-         "unit": "-", "target": f"< {available_cores()} for timing", "ok": True},
+        {"metric": f"load average (start, end; timings meaningful below {available_cores()})",
+         "value": f"{load_start:.1f},{load_end:.1f}", "unit": "-", "target": "-", "ok": None},
     ]
     return {"rows": rows, "quick": quick, "duration_s": duration, "sub_sweep_speeds": grid,
             "sub_sweep_samples": samples, "work_s": work, "dask_work_s": dask_work,
+            "dask_ratio": dask_ratio, "local_cpu_ms": local_cpu_ms, "dask_cpu_ms": dask_cpu_ms,
+            "dask_identical": identical, "dask_tuned_workers": tuned,
             "end_to_end_s": end_to_end, "start_up_s": overhead, "cores": available_cores(),
             "hardware_scaling": ceiling}

@@ -12,6 +12,7 @@ stick-slip, so their loop needs fewer evaluations). Target: at most 1.5x the cla
 
 from __future__ import annotations
 
+from drillid.bench import judge_timing
 from drillid.model.drives.system import string_properties
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
@@ -65,10 +66,11 @@ def run(quick: bool = False) -> dict:
                         "gamma": metrics.gamma}
         rows.append({"metric": f"{name}: wall per 2000 s (gamma {metrics.gamma:.3f}, "
                                f"{result.stats['evaluations_per_step']:.2f} evaluations/step)",
-                     "value": result.wall_s * scale, "unit": "s", "target": "-", "ok": True})
+                     "value": result.wall_s * scale, "unit": "s", "target": "-", "ok": None})
         if result is not clamped:
-            rows.append({"metric": f"{name}: cost / clamped top", "value": ratio, "unit": "x",
-                         "target": f"<= {TARGET_RATIO}", "ok": ratio <= TARGET_RATIO})
+            rows.append(judge_timing({"metric": f"{name}: cost / clamped top", "value": ratio,
+                                      "unit": "x", "target": f"<= {TARGET_RATIO}",
+                                      "ok": ratio <= TARGET_RATIO}, quick))
     return {
         "case": "DRIVE",
         "description": f"field string, 10 modes, paper law, {OMEGA} rad/s, {duration:g} s, "

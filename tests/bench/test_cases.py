@@ -2,7 +2,8 @@
 
 Timings depend on the machine, so only what does not is asserted: the table's shape, and the
 accuracy rows each case exists to show (a benchmark that is fast because it computed the wrong
-thing must fail here).
+thing must fail here). No timing row is judged at the quick size (its verdict is None, never a
+pass because the run was small), and no row without a target carries a verdict.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import statistics
 
 import pytest
 
-from drillid.bench import CASES, ON_REQUEST
+from drillid.bench import CASES, NOT_JUDGED_QUICK, ON_REQUEST, judge_timing
 
 ROW_KEYS = {"metric", "value", "unit", "target", "ok"}
 
@@ -24,7 +25,22 @@ def run_case(name: str) -> dict:
     assert result["rows"], f"{name} reports no rows"
     for row in result["rows"]:
         assert ROW_KEYS <= set(row), f"{name}: row {row} lacks {ROW_KEYS - set(row)}"
+        assert row["ok"] in (True, False, None), f"{name}: verdict {row['ok']!r} of {row}"
+        if str(row["target"]).strip() in ("", "-"):
+            assert row["ok"] is None, f"{name}: a row without a target has a verdict: {row}"
+        if NOT_JUDGED_QUICK in str(row["target"]):
+            assert row["ok"] is None, f"{name}: {row}"
     return result
+
+
+def test_a_timing_row_is_judged_in_a_full_run_and_not_in_a_quick_one() -> None:
+    missed = {"metric": "wall", "value": 9.0, "unit": "s", "target": "<= 5", "ok": False}
+    assert judge_timing(missed, quick=False) is missed
+    quick = judge_timing(missed, quick=True)
+    assert quick["ok"] is None and quick["target"] == f"<= 5 ({NOT_JUDGED_QUICK})"
+    assert missed["ok"] is False  # the full run's row is not changed
+    # A quick run withholds a met verdict just as a missed one.
+    assert judge_timing({**missed, "ok": True}, quick=True)["ok"] is None
 
 
 def row(result: dict, starts: str) -> dict:
@@ -38,6 +54,8 @@ def test_lawfit_case_fits_the_law_within_its_target() -> None:
     assert row(result, "Ipopt status")["value"] == "Solve_Succeeded"
     curve = row(result, "law curve error")
     assert curve["ok"] and 0 < curve["value"] <= 1.0
+    # The wall time at 6000 samples says nothing about the 30 000-sample target.
+    assert row(result, "law fit wall time")["ok"] is None
 
 
 def test_sweep_case_measures_positive_costs_in_one_run() -> None:
@@ -48,11 +66,24 @@ def test_sweep_case_measures_positive_costs_in_one_run() -> None:
                    "Dask / local pool throughput per worker", "peak memory"):
         value = float(row(result, starts)["value"])
         assert math.isfinite(value) and value > 0, starts
+    # Same seeds on Dask and on the local pool: the same rows, bit for bit.
+    same = row(result, "Dask rows identical to the local pool's")
+    assert same["ok"] is True and same["value"] == "yes"
+    ratio = row(result, "Dask / local pool throughput per worker")
+    assert ratio["target"].startswith(">= 0.9") and ratio["ok"] is None
+    assert ratio["value"] == pytest.approx(result["dask_ratio"])
+    for starts in ("hardware ceiling", "load average", "scaling / hardware ceiling"):
+        assert row(result, starts)["ok"] is None, starts
 
 
 def test_diagnose_case_names_the_hidden_stiction() -> None:
     result = run_case("DIAGNOSE")
     assert result["verdict"] == "stiction"
+    assert row(result, "verdict is the hidden effect")["ok"] is True
+    ratio = row(result, "diagnose / B1's reference run")
+    assert ratio["target"].startswith("<= 20") and ratio["ok"] is None
+    assert ratio["value"] == pytest.approx(result["wall_s"] / result["reference_s"])
+    assert 0 < result["reference_s"] < result["wall_s"]
 
 
 @pytest.mark.slow
@@ -132,6 +163,9 @@ def test_cycles_case_recovers_the_twin_from_a_start_that_is_not_the_answer() -> 
     assert set(summary["cycles"]["measured"]) == set(summary["cycles"]["model"]) - {"n_cycles"}
     assert set(summary["determined_by"]) == set(summary["free"])
     assert result["simulations"] > 0
+    ratio = row(result, "calibrate --level cycles / B1's reference run")
+    assert ratio["target"].startswith("<= 60") and ratio["ok"] is None
+    assert ratio["value"] == pytest.approx(result["wall_s"] / result["reference_s"])
 
 
 @pytest.mark.slow
@@ -148,7 +182,7 @@ def test_discover_case_finds_the_hidden_modulation_and_times_it_against_the_refe
 def test_startup_case_times_the_commands_against_numpy_and_lists_no_deferred_import() -> None:
     result = run_case("STARTUP")
     assert 0 < result["numpy_s"] and 0 < result["help_s"] and 0 < result["simulate_s"]
-    assert row(result, "drillid --help")["target"] == "<= 4"
-    assert row(result, "drillid simulate")["target"] == "<= 8"
+    assert row(result, "drillid --help")["target"] == f"<= 4 ({NOT_JUDGED_QUICK})"
+    assert row(result, "drillid simulate")["target"] == f"<= 8 ({NOT_JUDGED_QUICK})"
     # Not a timing: what each command's module imports before it is used.
     assert result["deferred_imports"] and not any(result["deferred_imports"].values())
