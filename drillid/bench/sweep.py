@@ -5,10 +5,11 @@ process, so other load on the machine does not distort it), a measured sub-sweep
 pool on 1 and 2 workers (wall time; their ratio is the scaling), the paper's full study
 (22 speeds x 500 samples x 2000 s) projected from the 2-worker sub-sweep (its work rate plus
 its measured start-up and summary time), the same sub-sweep on a Dask LocalCluster of 2 worker
-processes (1 thread each, timed like the local pool: the faster of two passes of warm workers;
-realizations per second per worker beside the local pool's, and their ratio, target >= 0.9:
-the cost of sending tasks through a scheduler, as on a cluster of several machines; and whether
-its rows equal the local pool's bit for bit), and the peak resident memory of the benchmark
+processes (1 thread each; its passes alternate with the 2-worker pool's, both warm, so the two
+see the same load, the faster of two passes of each kept; realizations per second per worker
+beside the local pool's, and their ratio, target >= 0.9: the cost of sending tasks through a
+scheduler, as on a cluster of several machines; and whether its rows equal the local pool's bit
+for bit), and the peak resident memory of the benchmark
 process plus its workers. The load average is reported because wall-time ratios are only
 meaningful on an otherwise idle machine, and the scaling of a pure-Python burn on two
 processes beside the sweep's: the hardware's own ceiling at that moment (two vCPUs are not
@@ -23,6 +24,7 @@ import resource
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from drillid.bench import judge_timing
 from drillid.model.gaussian import realization_seed
@@ -67,60 +69,85 @@ def _peak_memory_mb(workers: int) -> float:
     return (own + workers * child) / 1024.0
 
 
-def _children_cpu_s() -> float:
-    """CPU time (user + system) used so far by the living descendants of this process [s].
+def _cpu_s(pids: list[int]) -> float:
+    """CPU time (user + system) the processes ``pids`` have used so far [s].
 
-    The workers of a local pool or of a LocalCluster are such descendants (the cluster's
-    scheduler runs in this process and is not counted): the difference over a pass is the
-    CPU time the workers spent on it, which other load on the machine does not inflate the way
-    it inflates wall time.
+    Over a pass, the difference is the CPU time the workers spent on it, which other load on
+    the machine does not inflate the way it inflates wall time.
     """
     import psutil  # a dependency of dask.distributed
 
     total = 0.0
-    for child in psutil.Process().children(recursive=True):
+    for pid in pids:
         try:
-            times = child.cpu_times()
+            times = psutil.Process(pid).cpu_times()
         except psutil.Error:  # exited meanwhile
             continue
         total += times.user + times.system
     return total
 
 
-def _timed_pass(executor: Executor, spec: SimulationSpec, tasks: list[Task]
+def _children() -> list[int]:
+    """Process ids of this process's living descendants."""
+    import psutil
+
+    return [child.pid for child in psutil.Process().children(recursive=True)]
+
+
+def _timed_pass(executor: Executor, spec: SimulationSpec, tasks: list[Task], pids: list[int]
                 ) -> tuple[float, float, list[dict]]:
-    """One pass of ``tasks``: its wall time [s], the workers' CPU time [s] and the rows."""
-    cpu, started = _children_cpu_s(), time.perf_counter()
+    """One pass of ``tasks``: its wall time [s], the CPU time of ``pids`` [s] and the rows."""
+    cpu, started = _cpu_s(pids), time.perf_counter()
     rows = [row for _, batch in executor.map_unordered(spec, tasks) for row in batch]
-    return time.perf_counter() - started, _children_cpu_s() - cpu, rows
+    return time.perf_counter() - started, _cpu_s(pids) - cpu, rows
 
 
-def _dask_work(spec: SimulationSpec, tasks: list[Task], warm: list[Task], workers: int,
-               passes: int = 1) -> tuple[float, float, list[dict], int]:
-    """Wall time of ``tasks`` on a Dask LocalCluster of ``workers`` processes, warmed first.
+def _pool_beside_dask(spec: SimulationSpec, tasks: list[Task], warm: list[Task], workers: int,
+                      passes: int) -> dict[str, Any]:
+    """The local pool and a Dask LocalCluster of ``workers`` each, passes alternating.
 
-    Returns the fastest of ``passes`` wall times [s] (as for the local pool) and the workers'
-    CPU time in that pass [s], the rows of the last pass, and how many workers had their malloc
-    thresholds restored by the warm-up (:func:`drillid.sweep.executors.tune_allocator`).
+    Both are started and warmed (kernels loaded in every worker) before any clock starts; then
+    ``tasks`` run on the pool, on the cluster, on the pool, ... ``passes`` times each, so the
+    two see the same load on the machine; the faster pass of each is kept. The cluster has
+    ``workers`` worker processes of 1 thread (its scheduler runs in this process).
+
+    Returns
+    -------
+    dict
+        ``local`` and ``dask``: (wall [s], workers' CPU [s]) of the faster pass; ``local_rows``
+        and ``dask_rows`` of the last passes; ``tuned``, how many Dask workers had their malloc
+        thresholds restored by the warm-up (:func:`drillid.sweep.executors.tune_allocator`).
     """
     from dask.distributed import LocalCluster
 
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as cluster:
-        executor = DaskExecutor(cluster.scheduler_address).connect()
-        try:
-            executor.start(spec)  # every worker loads its kernels before the clock starts
-            for _ in executor.map_unordered(spec, warm):
-                pass
-            timed = []
-            for _ in range(passes):
-                wall, cpu, rows = _timed_pass(executor, spec, tasks)
-                timed.append((wall, cpu))
-            wall, cpu = min(timed)
-            tuned = sum(bool(entry.get("allocator_tuned")) for entry in executor.build_info or [])
-            return wall, cpu, rows, tuned
-        finally:
-            executor.close()
+    pool = LocalExecutor(workers)
+    pool.start(spec)
+    try:
+        for _ in pool.map_unordered(spec, warm):
+            pass
+        pool_pids = _children()
+        with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                          dashboard_address=None) as cluster:
+            dask = DaskExecutor(cluster.scheduler_address).connect()
+            try:
+                dask.start(spec)  # every worker loads its kernels before the clock starts
+                for _ in dask.map_unordered(spec, warm):
+                    pass
+                dask_pids = [entry["pid"] for entry in dask.build_info or []]
+                local, remote = [], []
+                for _ in range(passes):
+                    wall, cpu, local_rows = _timed_pass(pool, spec, tasks, pool_pids)
+                    local.append((wall, cpu))
+                    wall, cpu, dask_rows = _timed_pass(dask, spec, tasks, dask_pids)
+                    remote.append((wall, cpu))
+                tuned = sum(bool(entry.get("allocator_tuned"))
+                            for entry in dask.build_info or [])
+            finally:
+                dask.close()
+    finally:
+        pool.close()
+    return {"local": min(local), "dask": min(remote), "local_rows": local_rows,
+            "dask_rows": dask_rows, "tuned": tuned}
 
 
 def _by_position(rows: list[dict]) -> dict[tuple[int, int], str]:
@@ -194,32 +221,29 @@ def run(quick: bool = False) -> dict:
         return make_tasks(sub, items, default_chunk(len(items), workers))
 
     work, work_cpu = {}, {}
-    for workers in (1, 2):
-        pool_tasks = sweep_tasks(workers)
-        executor = LocalExecutor(workers)
-        executor.start(spec)
-        warm = make_tasks(sub, [(0, 0)] * (2 * workers), 1)
-        for _ in executor.map_unordered(spec, warm):
-            pass
-        passes = []
-        for _ in range(1 if quick else 2):
-            wall_pass, cpu_pass, rows = _timed_pass(executor, spec, pool_tasks)
-            passes.append((wall_pass, cpu_pass))
-        work[workers], work_cpu[workers] = min(passes)
-        executor.close()
-        failed = sum(row["status"] != "ok" for row in rows)
+    passes = 1 if quick else 2
+    # One worker alone; two workers beside a Dask LocalCluster of two, their passes alternating.
+    pool = LocalExecutor(1)
+    pool.start(spec)
+    for _ in pool.map_unordered(spec, make_tasks(sub, [(0, 0)] * 2, 1)):
+        pass
+    pool_pids = _children()
+    timed = []
+    for _ in range(passes):
+        wall_pass, cpu_pass, rows = _timed_pass(pool, spec, sweep_tasks(1), pool_pids)
+        timed.append((wall_pass, cpu_pass))
+    work[1], work_cpu[1] = min(timed)
+    pool.close()
+    both = _pool_beside_dask(spec, sweep_tasks(2), make_tasks(sub, [(0, 0)] * 4, 1), 2, passes)
+    (work[2], work_cpu[2]), (dask_work, dask_cpu) = both["local"], both["dask"]
+    rows, dask_rows, tuned = both["local_rows"], both["dask_rows"], both["tuned"]
+    for label, measured in (("", rows), (" Dask", dask_rows)):
+        failed = sum(row["status"] != "ok" for row in measured)
         if failed:
-            logger.warning("%d realizations failed in the B2 sub-sweep", failed)
-    # The same sub-sweep on a Dask cluster, measured the same way (work phase of warm workers).
-    dask_work, dask_cpu, dask_rows, tuned = _dask_work(spec, sweep_tasks(2),
-                                             make_tasks(sub, [(0, 0)] * 4, 1), 2,
-                                             passes=1 if quick else 2)
+            logger.warning("%d realizations failed in the B2%s sub-sweep", failed, label)
     # Same seeds, same numbers: the Dask rows against the local pool's, bit for bit (repr of
     # every value, so NaN equals NaN).
     identical = _by_position(dask_rows) == _by_position(rows)
-    failed = sum(row["status"] != "ok" for row in dask_rows)
-    if failed:
-        logger.warning("%d realizations failed in the B2 Dask sub-sweep", failed)
     # The same sub-sweep end to end through `run_sweep` (pool start, store, summary).
     with tempfile.TemporaryDirectory(prefix="drillid-b2-") as folder:
         started = time.perf_counter()
