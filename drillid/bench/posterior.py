@@ -13,7 +13,8 @@ Coverage (inside a drillid checkout: the independent generator is test code): ov
 (:mod:`tests.identify.posterior_coverage`), the share whose 95 % posterior band (method
 ``auto``) holds the truth, for the law torque at 2, 5, 10 and 20 rad/s (zero acceleration)
 and for the PSD slope; target 0.90-0.98 pooled. Full: 20 seeds of each generator (40 twins,
-about half an hour); quick: 3 of each (indicative only, not judged).
+about half an hour); quick: 3 of each (indicative only, not judged). Quick shortens only the
+coverage: its timing rows are the full measurement.
 """
 
 from __future__ import annotations

@@ -28,14 +28,18 @@ __all__ = ["posterior_cases"]
 DRAWS = 200
 
 
+#: Most sampler steps per walker (the page says when a chain stopped there unconverged).
+MAX_STEPS = 6000
+
+
 def _calibrated(record_path: Path, window: tuple[float, float] | None) -> tuple[Any, Any]:
     """The calibration's point parameters and its posterior draws."""
     from drillid.identify.calibration import calibrate_file
     from drillid.identify.posterior import Posterior
 
     result = calibrate_file(record_path, window=window, min_cycles=0)
-    posterior = Posterior(DRAWS, method="auto").fit(result["fit"], result["psd_fit"],
-                                                    source=record_path.name)
+    posterior = Posterior(DRAWS, method="auto", max_steps=MAX_STEPS).fit(
+        result["fit"], result["psd_fit"], source=record_path.name)
     return result, posterior
 
 
@@ -100,7 +104,7 @@ def posterior_cases(executor: Any, quick: bool, say: Callable[[str], None]) -> l
     say("posterior: calibrating the shipped field record (printed law)")
     printed, printed_posterior = _calibrated(resource_path(FIELD_RECORD), window)
     cases.append(_speed_case("printed law", printed, printed_posterior, string, executor,
-                             duration, (6.0, 27.0), max_samples, say))
+                             duration, (3.0, 27.0), max_samples, say))
 
     reconstructed = ModelParameters.read(resource_path("paper_reconstructed.toml"))
     say("posterior: a twin of the reconstructed set, calibrated")
@@ -113,7 +117,7 @@ def posterior_cases(executor: Any, quick: bool, say: Callable[[str], None]) -> l
         record.frame.to_csv(twin, index=False)
         result, posterior = _calibrated(twin, None)
     cases.append(_speed_case("reconstructed set", result, posterior, string, executor,
-                             duration, (6.0, 27.0), max_samples, say))
+                             duration, (3.0, 27.0), max_samples, say))
 
     say("posterior: drive-gain design (Omega and a PI drive's kp) on the printed law")
     driven = string.with_top_drive("pi")
@@ -127,15 +131,15 @@ def posterior_cases(executor: Any, quick: bool, say: Callable[[str], None]) -> l
 
     point_sampler = CommonRandomSampler(printed["parameters"], driven, duration=duration,
                                         executor=executor)
-    alone = study().fit(point_sampler)
+    design_alone = study().fit(point_sampler)
     drawn = PosteriorSampler(printed_posterior.draws_, parameters=printed["parameters"],
                              string=driven, duration=duration, executor=executor)
-    both = study().fit(drawn)
+    design_both = study().fit(drawn)
     design_sources = None
-    if both.x_ is not None:
-        n = both.samples + both.verify_samples
-        design_sources = risk_sources(both.gammas(drawn, both.x_, n), drawn.groups(n),
-                                      both.threshold)
+    if design_both.x_ is not None:
+        n = design_both.samples + design_both.verify_samples
+        design_sources = risk_sources(design_both.gammas(drawn, design_both.x_, n),
+                                      drawn.groups(n), design_both.threshold)
 
     lines = [
         "## With the calibration's uncertainty",
@@ -187,8 +191,8 @@ def posterior_cases(executor: Any, quick: bool, say: Callable[[str], None]) -> l
     lines += [
         "**Drive-gain design.** `drillid robust-design --top-drive pi --vars omega,kp_N_m_s_rad "
         "--bounds kp_N_m_s_rad=200:5000 --omega 4:20` on the printed law's calibration "
-        f"(bound on the mean gamma {both.gamma_max:g}): with the point estimate "
-        f"{design_text(alone)}; with the posterior {design_text(both)}"
+        f"(bound on the mean gamma {design_both.gamma_max:g}): with the point estimate "
+        f"{design_text(design_alone)}; with the posterior {design_text(design_both)}"
         + ("" if design_sources is None else
            f"; parameters' share of the indicator's variance at the answer "
            f"{_share(design_sources['severe'])}") + ".",
@@ -198,7 +202,7 @@ def posterior_cases(executor: Any, quick: bool, say: Callable[[str], None]) -> l
         "```bash",
         "drillid calibrate field_data/synthetic_field_record.toml --out fit.toml "
         "--posterior 200 --posterior-out draws.csv --string calibration/field_string.toml",
-        "drillid robust-speed --params fit.toml --posterior draws.csv --omega 6:27",
+        "drillid robust-speed --params fit.toml --posterior draws.csv --omega 3:27",
         "```",
         "",
     ]
