@@ -21,7 +21,7 @@ from drillid.errors import ConfigError, DesignError
 from drillid.model.drives.system import driven_system
 from drillid.model.params_io import ModelParameters
 from drillid.model.string import StringDescription
-from drillid.simulate.start import DEFAULT_START, Bistability, get_start
+from drillid.simulate.start import DEFAULT_START, Bistability, get_start, start_for
 from drillid.sweep.executors import Executor, SerialExecutor
 from drillid.sweep.plan import SweepConfig, Task
 
@@ -77,14 +77,10 @@ class CommonRandomSampler:
         if not (math.isfinite(self.psd_scale) and self.psd_scale > 0):
             raise DesignError(f"psd_scale must be positive, got {self.psd_scale}")
         try:
-            start = get_start(self.start)
+            self.start = start_for(self.start, self.string.top_drive.clamped,
+                                   self.string.top_drive.name)
         except ConfigError as error:
             raise DesignError(str(error)) from None
-        if start.steady and not self.string.top_drive.clamped:
-            raise DesignError(f"--start {start.name} needs the clamped top; the string's "
-                              f"{self.string.top_drive.name!r} top drive starts from rest or "
-                              "spin-up only")
-        self.start = start.name
         if self.executor is None:
             self.executor = SerialExecutor()
         self._specs: dict[tuple, object] = {}

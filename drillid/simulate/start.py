@@ -64,6 +64,7 @@ __all__ = [
     "Start",
     "bistability",
     "get_start",
+    "start_for",
 ]
 
 #: Time [s] over which ``spin-up`` ramps the set speed from 0 to Omega.
@@ -195,6 +196,22 @@ def get_start(start: str | Start) -> Start:
         return STARTS[start]
     except (KeyError, TypeError):
         raise ConfigError(f"unknown start {start!r}; known: {', '.join(STARTS)}") from None
+
+
+def start_for(start: str | Start, clamped_top: bool, top_drive_name: str = "") -> str:
+    """The name of ``start`` after checking it fits the string's top.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown name, or a start from steady rotation (``steady``, ``kicked``) with a
+        top drive (its controller's steady state is not computed).
+    """
+    resolved = get_start(start)
+    if resolved.steady and not clamped_top:
+        raise ConfigError(f"--start {resolved.name} needs the clamped top; the string's "
+                          f"{top_drive_name!r} top drive starts from rest or spin-up only")
+    return resolved.name
 
 
 @dataclass(frozen=True)

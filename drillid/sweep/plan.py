@@ -41,7 +41,7 @@ from drillid.simulate.convergence import (
     resolve_step,
 )
 from drillid.simulate.metrics import STICK_THRESHOLD_RAD_S
-from drillid.simulate.start import DEFAULT_START, get_start
+from drillid.simulate.start import DEFAULT_START, start_for
 from drillid.simulate.stochastic import (
     MONTE_CARLO_MAX_ITER,
     RealizationOutcome,
@@ -136,14 +136,10 @@ class SweepConfig:
 
     def __post_init__(self) -> None:
         try:
-            start = get_start(self.start)
+            self.start = start_for(self.start, self.string.top_drive.clamped,
+                                   self.string.top_drive.name)
         except ConfigError as error:
             raise SweepError(str(error)) from None
-        if start.steady and not self.string.top_drive.clamped:
-            raise SweepError(f"--start {start.name} needs the clamped top; the string's "
-                             f"{self.string.top_drive.name!r} top drive starts from rest or "
-                             "spin-up only")
-        self.start = start.name
         self.values = self.law.parameters.resolve(self.values)
         omegas = [float(w) for w in self.omegas]
         if not omegas:
