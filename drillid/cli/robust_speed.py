@@ -185,7 +185,7 @@ def robust_speed(params: Path, string_path: Path, top_drive: tuple[str, dict[str
         result["psd_scale_study"] = robustness
         if draws is not None:
             result = _posterior_speed(result, draws, posterior_path, etas_per_draw, sampler,
-                                      executor, RobustSpeed(
+                                      RobustSpeed(
                                           threshold=threshold, risk=risk, confidence=confidence,
                                           omega_range=(low, high), grid_step=grid_step,
                                           resolution=resolution, max_samples=max_samples,
@@ -268,7 +268,7 @@ def robust_design(params: Path, string_path: Path,
         result = study.to_dict()
         if draws is not None:
             result = _posterior_design(result, draws, posterior_path, etas_per_draw, sampler,
-                                       executor, new_study())
+                                       new_study())
             study = result.pop("_study")
     finally:
         executor.close()
@@ -289,14 +289,11 @@ def robust_design(params: Path, string_path: Path,
 
 
 def _posterior_design(point: dict[str, Any], draws: Any, path: Path, etas_per_draw: int,
-                      sampler: Any, executor: Any, study: Any) -> dict[str, Any]:
+                      sampler: Any, study: Any) -> dict[str, Any]:
     """robust-design over the posterior draws and eta; ``point`` is the point estimate's."""
     from drillid.design.posterior import PosteriorSampler, risk_sources
 
-    drawn = PosteriorSampler(draws, etas_per_draw, parameters=sampler.parameters,
-                             string=sampler.string, duration=sampler.duration,
-                             root_seed=sampler.root_seed, executor=executor,
-                             step_speeds=sampler.step_speeds, start=sampler.start)
+    drawn = PosteriorSampler.like(draws, sampler, etas_per_draw)
     study.fit(drawn, progress=lambda message: click.echo(f"posterior: {message}", err=True))
     result = study.to_dict()
     moved = None
@@ -311,10 +308,7 @@ def _posterior_design(point: dict[str, Any], draws: Any, path: Path, etas_per_dr
     result["point_estimate"] = {key: point[key] for key in (
         "status", "message", "design", "verification", "realizations")}
     result["posterior"] = {
-        "file": str(path), "draws": draws.n, "draws_used": len(drawn.draws_used),
-        "etas_per_draw": etas_per_draw, "converged": draws.converged,
-        "method": draws.metadata.get("method"), "not_drawn": draws.metadata.get("not_drawn"),
-        "moved": moved,
+        **drawn.describe(str(path)), "moved": moved,
         "moved_rad_s": None if moved is None else moved["omega"],
         "risk_sources": sources,
     }
@@ -393,14 +387,11 @@ def describe_bistable(result: dict[str, Any]) -> str:
 
 
 def _posterior_speed(point: dict[str, Any], draws: Any, path: Path, etas_per_draw: int,
-                     sampler: Any, executor: Any, search: Any) -> dict[str, Any]:
+                     sampler: Any, search: Any) -> dict[str, Any]:
     """robust-speed over the posterior draws and eta; ``point`` is the point estimate's."""
     from drillid.design.posterior import PosteriorSampler, risk_sources
 
-    drawn = PosteriorSampler(draws, etas_per_draw, parameters=sampler.parameters,
-                             string=sampler.string, duration=sampler.duration,
-                             root_seed=sampler.root_seed, executor=executor,
-                             step_speeds=sampler.step_speeds, start=sampler.start)
+    drawn = PosteriorSampler.like(draws, sampler, etas_per_draw)
     search.fit(drawn, progress=lambda message: click.echo(f"posterior: {message}", err=True))
     result = search.to_dict(deterministic_threshold=point["deterministic_threshold"])
     for key in ("deterministic", "psd_scale_study", "start", "deterministic_start"):
@@ -414,10 +405,7 @@ def _posterior_speed(point: dict[str, Any], draws: Any, path: Path, etas_per_dra
         "omega_star", "omega_star_low", "omega_star_high", "p_at_omega_star", "status",
         "message", "realizations")}
     result["posterior"] = {
-        "file": str(path), "draws": draws.n, "draws_used": len(drawn.draws_used),
-        "etas_per_draw": etas_per_draw, "converged": draws.converged,
-        "method": draws.metadata.get("method"), "not_drawn": draws.metadata.get("not_drawn"),
-        "moved_rad_s": moved,
+        **drawn.describe(str(path)), "moved_rad_s": moved,
         "risk_sources": {"omega": at, **risk_sources(drawn.gammas(at, int(n)),
                                                      drawn.groups(int(n)), search.threshold)},
     }

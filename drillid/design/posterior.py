@@ -138,6 +138,23 @@ class PosteriorSampler(CommonRandomSampler):
         digest = hashlib.sha256(repr((self._law_rows, self._psd_rows)).encode())
         self._draws_key = digest.hexdigest()[:16]
 
+    @classmethod
+    def like(cls, draws: ParameterDraws, sampler: CommonRandomSampler,
+             etas_per_draw: int = DEFAULT_ETAS_PER_DRAW) -> PosteriorSampler:
+        """A posterior sampler with the settings of ``sampler`` (whose parameters are the
+        point estimate), on the same executor."""
+        return cls(draws, etas_per_draw, parameters=sampler.parameters, string=sampler.string,
+                   duration=sampler.duration, root_seed=sampler.root_seed,
+                   executor=sampler.executor, psd_scale=sampler.psd_scale,
+                   step_speeds=sampler.step_speeds, start=sampler.start)
+
+    def describe(self, source: str) -> dict[str, Any]:
+        """Plain-value description of the draws used (for JSON)."""
+        metadata = self.draws.metadata
+        return {"file": source, "draws": self.draws.n, "draws_used": len(self.draws_used),
+                "etas_per_draw": self.etas_per_draw, "converged": self.draws.converged,
+                "method": metadata.get("method"), "not_drawn": metadata.get("not_drawn")}
+
     def _spec(self, changes: Mapping[str, float], drive: Mapping[str, float] | None = None):
         key = ("posterior", tuple(sorted(changes.items())),
                tuple(sorted((drive or {}).items())))

@@ -61,8 +61,7 @@ def _speed_case(name: str, result: Any, posterior: Any, string: Any, executor: A
 
     say(f"{name}: robust speed with the point estimate")
     alone = search().fit(point)
-    drawn = PosteriorSampler(posterior.draws_, parameters=parameters, string=string,
-                             duration=duration, executor=executor, step_speeds=speeds)
+    drawn = PosteriorSampler.like(posterior.draws_, point)
     say(f"{name}: robust speed with the posterior")
     both = search().fit(drawn)
     at = both.omega_star_ if both.omega_star_ is not None else omega_range[1]
@@ -132,8 +131,7 @@ def posterior_cases(executor: Any, quick: bool, say: Callable[[str], None]) -> l
     point_sampler = CommonRandomSampler(printed["parameters"], driven, duration=duration,
                                         executor=executor)
     design_alone = study().fit(point_sampler)
-    drawn = PosteriorSampler(printed_posterior.draws_, parameters=printed["parameters"],
-                             string=driven, duration=duration, executor=executor)
+    drawn = PosteriorSampler.like(printed_posterior.draws_, point_sampler)
     design_both = study().fit(drawn)
     design_sources = None
     if design_both.x_ is not None:
