@@ -261,7 +261,7 @@ def robust_design(params: Path, string_path: Path,
         def new_study() -> DesignVectorStudy:
             return DesignVectorStudy(threshold=threshold, risk=risk, confidence=confidence,
                                      gamma_max=gamma_max, samples=samples, objective=objective,
-                                     variables=design)
+                                     variables=design, allow_bistable=start == "steady")
 
         study = new_study()
         study.fit(sampler, progress=lambda message: click.echo(message, err=True))
@@ -284,6 +284,11 @@ def robust_design(params: Path, string_path: Path,
         click.echo(f"verified with {verification['samples']} fresh realizations: "
                    f"{verification['severe']} severe, P <= {verification['p_high']:.3f}, "
                    f"mean gamma {verification['gamma_mean']:.3f}")
+        if verification.get("bistable"):
+            click.echo("the optimum is bistable (steady rotation and stick-slip coexist): "
+                       + ("accepted (--start steady)" if start == "steady" else
+                          "its risk is not met from a hard disturbance; --start steady "
+                          "accepts it"))
     if draws is not None:
         click.echo(describe_posterior(result))
 

@@ -116,6 +116,11 @@ class DesignVectorStudy:
         are separable, as they are when P jumps from 0 to 1 between grid points).
     objective
         ``"min-omega"`` or ``"max-rop"`` (see the module docstring).
+    allow_bistable
+        Accept an optimum where the deterministic model from rest and from a kicked steady
+        rotation end in different regimes (the realizations' start decides which one they
+        show); by default such an optimum fails its verification (``risk_met`` False,
+        ``bistable`` True), as robust-speed does not call a bistable speed safe.
     """
 
     omega_range: tuple[float, float] = (4.0, 9.0)
@@ -130,6 +135,7 @@ class DesignVectorStudy:
     ridge: float = 1e-2
     objective: str = "min-omega"
     variables: tuple[DesignVariable, ...] = ()
+    allow_bistable: bool = False
     data_: list[dict] = field(default_factory=list, init=False)
 
     def _validate(self) -> None:
@@ -340,13 +346,32 @@ class DesignVectorStudy:
         design = dict(zip(self.names, (float(v) for v in self.x_), strict=True))
         if WOB_SCALE in design:
             design["scale"] = design[WOB_SCALE]
+        bistability = self._bistability(sampler, design)
+        bistable = bool(bistability and bistability["bistable"])
         self.verification_ = {
             **design, "samples": len(gammas), "severe": severe,
             "p_hat": severe / len(gammas), "p_low": low, "p_high": high,
             "gamma_mean": float(np.nanmean(gammas)),
-            "risk_met": bool(high <= self.risk),
+            "risk_met": bool(high <= self.risk and (self.allow_bistable or not bistable)),
             "mean_met": bool(np.nanmean(gammas) <= self.gamma_max),
+            "bistable": bistable, "bistability": bistability,
         }
+        if bistable:
+            logger.warning("the optimum Omega = %g rad/s is bistable: %s", design[SPEED],
+                           bistability)
+
+    def _bistability(self, sampler: CommonRandomSampler, design: dict[str, float]
+                     ) -> dict | None:
+        """The deterministic model's bistability check at the optimum (None when it cannot be
+        told: a top drive, or a sampler without the check)."""
+        check = getattr(sampler, "bistability", None)
+        drive = [name for name in design if name not in (SPEED, WOB_SCALE, "scale")]
+        if check is None or drive:
+            return None
+        changes = ({"b0": sampler.parameters.values["b0"] * design[WOB_SCALE]}
+                   if WOB_SCALE in design else None)
+        result = check(design[SPEED], self.threshold, changes)
+        return None if result is None else result.to_dict()
 
     def to_dict(self) -> dict:
         result = {

@@ -79,6 +79,9 @@ METHODS = ("auto", "laplace", "emcee")
 #: Bulk effective sample size every drawn coordinate needs for the sampler to be converged.
 MIN_ESS = 200
 
+#: Gaussian draws the PSIS check of the Laplace approximation is made on (at least).
+PSIS_DRAWS = 400
+
 #: R-hat above this is not converged (Vehtari et al. 2021).
 MAX_R_HAT = 1.01
 
@@ -402,11 +405,11 @@ class Posterior:
         sampler["laplace"] = laplace
         return rows, "emcee", sampler
 
-    def _laplace(self, block: Block, n: int, rng: np.random.Generator
-                 ) -> tuple[NDArray[np.float64], dict[str, Any]]:
-        """``n`` Gaussian draws inside the support, and the PSIS check of the Gaussian."""
-        import arviz
-
+    @staticmethod
+    def _gaussian(block: Block, n: int, rng: np.random.Generator
+                  ) -> tuple[NDArray[np.float64], float]:
+        """``n`` draws of the Laplace Gaussian inside the prior's support, and the share of
+        Gaussian draws rejected for falling outside it."""
         rows: list[NDArray[np.float64]] = []
         tried = 0
         while len(rows) < n and tried < 200 * n:
@@ -417,10 +420,18 @@ class Posterior:
             raise FitError(f"the {block.name} fit's Gaussian puts almost no mass inside the "
                            "prior's bounds (the fit sits on a bound): widen the bounds or fix "
                            "the parameter on its bound")
-        draws = np.array(rows[:n])
-        rejected = 1.0 - len(rows) / tried
-        log_target = np.array([block.log_posterior(x) for x in draws])
-        log_weights = log_target - block.log_gaussian(draws)
+        return np.array(rows[:n]), 1.0 - len(rows) / tried
+
+    def _laplace(self, block: Block, n: int, rng: np.random.Generator
+                 ) -> tuple[NDArray[np.float64], dict[str, Any]]:
+        """``n`` Gaussian draws inside the support, and the PSIS check of the Gaussian (on at
+        least :data:`PSIS_DRAWS` draws: Pareto's shape is not estimable from a few)."""
+        import arviz
+
+        checked, rejected = self._gaussian(block, max(n, PSIS_DRAWS), rng)
+        draws = checked[:n]
+        log_target = np.array([block.log_posterior(x) for x in checked])
+        log_weights = log_target - block.log_gaussian(checked)
         finite = np.isfinite(log_weights)
         if finite.sum() < 10:
             k_hat = math.inf
@@ -438,7 +449,7 @@ class Posterior:
         k = len(block.coordinates)
         walkers = self.walkers or max(4 * k, 16)
         walkers += walkers % 2
-        start, _ = self._laplace(block, walkers, rng)
+        start, _ = self._gaussian(block, walkers, rng)
         sampler = emcee.EnsembleSampler(walkers, k, block.log_posterior,
                                         moves=_moves(block, self.independence_share))
         # emcee keeps its own RandomState: seeded from ours, the chain is reproducible.

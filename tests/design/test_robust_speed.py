@@ -221,3 +221,28 @@ def test_a_bistable_speed_is_not_safe_unless_allowed(allow):
     document = search.to_dict()
     assert document["bistable_allowed"] is allow
     assert document["bistable_speeds"] == search.bistable_speeds_
+
+
+class BistableDesignSampler(BistableSampler):
+    """BistableSampler for a design study (its gammas take design changes, the bistability
+    check takes them too)."""
+
+    def gammas(self, omega, n, changes=None, drive=None):
+        return super().gammas(omega, n, changes)
+
+    def bistability(self, omega, threshold, changes=None):
+        return super().bistability(omega, threshold)
+
+
+@pytest.mark.parametrize("allow", [False, True])
+def test_a_bistable_design_optimum_is_not_verified_unless_allowed(allow):
+    # The risk falls at 20.5 rad/s; the whole searched range is bistable.
+    sampler = BistableDesignSampler(falling, band=(0.0, 100.0))
+    study = DesignVectorStudy(omega_range=(18.0, 27.0), scale_range=(0.9, 1.1), grid=(6, 3),
+                              samples=40, verify_samples=100, gamma_max=10.0,
+                              allow_bistable=allow)
+    study.fit(sampler)
+    verification = study.verification_
+    assert verification is not None and verification["bistable"] is True
+    assert verification["bistability"]["gamma"] == {"rest": 1.0, "kicked": 0.0}
+    assert verification["risk_met"] is allow
