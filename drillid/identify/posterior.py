@@ -35,7 +35,9 @@ Likelihood honest about correlated residuals
 Priors
     Flat over the parameter records' bounds, in the fit coordinates (for the amplitudes: the
     bounds of ``b0`` and ``b2`` as the fit's linear constraints), with ``b4 < b5``; the PSD's
-    flat over the bounds of ``A0, a, b`` with ``f0`` inside its bounds and the floor ``N >= 0``.
+    flat over the bounds of ``A0, a, b`` with the floor ``N >= 0`` and the break ``f0`` inside
+    the band the PSD fit resolved, with two bins below it and three above (a break outside the
+    band leaves a branch of Eq. (15) unseen by the record).
 
 Not drawn
     Fixed parameters (``b1`` by default, and any ``--fix``) and parameters the fit holds because
@@ -256,13 +258,29 @@ def psd_block(fit: Any) -> Block:
                for j, e in enumerate(np.eye(len(centre)))]
     jacobian = np.column_stack(columns)
     naive = jacobian.T @ (weights[:, None] * jacobian) / sigma2
+    # The break frequency is known only inside the band the fit resolves: outside it one
+    # branch of Eq. (15) is not seen at all, and a flat prior would let the posterior run
+    # along that ridge to the bounds (measured on a 300-s record: autocorrelation times of
+    # 700-900 steps and no convergence in 20000). The prior therefore keeps two bins below
+    # the break and three above it (the fit's own condition for its standard errors).
     bounds = {p.name: (p.lower, p.upper) for p in PaperPSD.PARAMETERS}
 
     def log_likelihood(theta: NDArray[np.float64]) -> float:
-        if floor_free and theta[3] < 0:
+        # Also at the adjusted point: where the break leaves the resolved band, one branch of
+        # the model sees no bin and the likelihood has a plateau the chain would wander on.
+        if (floor_free and theta[3] < 0) or not _break_resolved(theta):
             return -math.inf
         r = y - log_total(theta)
         return -0.5 * float(np.sum(weights * r**2)) / sigma2
+
+    def _break_resolved(theta: NDArray[np.float64]) -> bool:
+        """At least two bins below the break and three above it (what the fit's standard
+        errors need too)."""
+        if theta[1] >= 0:
+            return False
+        log_f0 = (theta[0] - theta[2]) / theta[1]
+        below = int(np.sum(x < log_f0))
+        return below >= 2 and x.size - below >= 3
 
     def feasible(theta: NDArray[np.float64]) -> bool:
         for j, name in enumerate(("A0", "a", "b")):
@@ -270,8 +288,7 @@ def psd_block(fit: Any) -> Block:
                 return False
         if floor_free and theta[3] < 0:
             return False
-        f0 = math.exp((theta[0] - theta[2]) / theta[1])
-        return bounds["f0"][0] <= f0 <= bounds["f0"][1]
+        return _break_resolved(theta)
 
     def values(theta: NDArray[np.float64]) -> dict[str, float]:
         return {"f0": math.exp((theta[0] - theta[2]) / theta[1]), "A0": float(theta[0]),
