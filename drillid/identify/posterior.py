@@ -374,11 +374,24 @@ class Posterior:
 
         self._validate()
         rng = np.random.default_rng(self.seed)
-        blocks = [law_block(law_fit), psd_block(psd_fit)]
         self.method_, self.diagnostics_, self.seconds_ = {}, {}, {}
         self.warnings_: list[str] = []
         self.not_drawn_: dict[str, str] = {}
         columns: dict[str, list[dict[str, float]]] = {}
+        blocks = [law_block(law_fit)]
+        if getattr(psd_fit, "covariance_", None) is None:
+            # A record too short for the PSD's sandwich (a real lab record of 60 s) still has a
+            # posterior of the law: the PSD is held at its fit, and the output says so.
+            reason = ("held at its fit: the PSD fit's band does not determine A0, a, b (use a "
+                      "longer record for their uncertainty)")
+            self.not_drawn_.update({name: reason for name in PSD_COLUMNS})
+            self.warnings_.append(f"psd: not drawn, {reason}")
+            self.method_["psd"] = "held"
+            self.diagnostics_["psd"] = {"method": "held", "converged": True,
+                                        "coordinates": []}
+            columns["psd"] = [dict(psd_fit.params_)] * self.n_draws
+        else:
+            blocks.append(psd_block(psd_fit))
         for block in blocks:
             self.not_drawn_.update(block.not_drawn)
             rows, method, diagnostics = self._draw(block, rng)
@@ -452,6 +465,8 @@ class Posterior:
         finite = np.isfinite(log_weights)
         if finite.sum() < 10:
             k_hat = math.inf
+        elif np.ptp(log_weights[finite]) < 1e-9:
+            k_hat = 0.0  # the Gaussian is the posterior: equal weights
         else:
             _, k_hat = arviz.psislw(log_weights[finite] - np.max(log_weights[finite]))
             k_hat = float(k_hat)
@@ -602,7 +617,9 @@ def posterior_table(posterior: Posterior) -> str:
         lines.append(f"{name:<12}{row['mean']:>14.6g}{row['std']:>12.3g}{row['q025']:>14.6g}"
                      f"{row['q975']:>14.6g}{note}")
     for block, record in posterior.diagnostics_.items():
-        if record["method"] == "laplace":
+        if record["method"] == "held":
+            lines.append(f"{block}: held at its fit (not drawn)")
+        elif record["method"] == "laplace":
             lines.append(f"{block}: Laplace, PSIS k_hat {record['k_hat']:.2f} (<= {MAX_K_HAT} "
                          f"trusted), {record['rejected_share']:.1%} of Gaussian draws outside "
                          "the bounds")

@@ -138,8 +138,8 @@ def test_robust_speed_with_a_posterior_reports_both_answers_and_the_split(tmp_pa
     out = tmp_path / "rs.json"
     result = CliRunner().invoke(cli, [
         "robust-speed", "--params", str(params), "--duration", "40", "--omega", "8:16:2",
-        "--max-samples", "40", "--risk", "0.2", "--threshold", "1.0", "--workers", "1", "--posterior", str(spread), "--json",
-        str(out)])
+        "--max-samples", "40", "--risk", "0.2", "--threshold", "1.0", "--workers", "1",
+        "--posterior", str(spread), "--json", str(out)])
     assert result.exit_code == 0, result.output
     summary = json.loads(out.read_text())
     posterior = summary["posterior"]

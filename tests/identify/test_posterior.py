@@ -103,3 +103,30 @@ def test_bad_draws_files_name_the_column_or_the_count(tmp_path):
 def test_posterior_settings_are_checked_in_fit(settings, message):
     with pytest.raises(ConfigError, match=message):
         Posterior(**settings).fit(None, None)
+
+
+def test_a_psd_without_covariance_is_held_and_said_so():
+    # The real lab record's PSD band determines no covariance: the law's posterior is still
+    # drawn, the PSD's columns hold its fit, and the output names why.
+    from types import SimpleNamespace
+
+    from drillid.identify import posterior as module
+
+    law = ModelParameters.paper().law
+    block = module.Block("law", ["x"], np.zeros(1), np.eye(1), lambda x: -0.45 * float(x @ x),
+                         lambda x: True, lambda x: {**law.parameters.defaults(),
+                                                    "b0": float(x[0])})
+    original = module.law_block
+    module.law_block = lambda fit: block
+    try:
+        fit = SimpleNamespace(law_=law)
+        psd = SimpleNamespace(covariance_=None,
+                              params_={"f0": 0.3, "A0": -7.0, "a": -3.0, "b": -11.0})
+        posterior = Posterior(40, method="laplace").fit(fit, psd)
+    finally:
+        module.law_block = original
+    frame = posterior.draws_.frame
+    assert frame["b0"].std() > 0.5 and (frame["a"] == -3.0).all()
+    assert posterior.method_["psd"] == "held" and posterior.converged_
+    assert "does not determine" in posterior.not_drawn_["a"]
+    assert any("psd: not drawn" in w for w in posterior.warnings_)
