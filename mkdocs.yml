@@ -14,6 +14,7 @@ nav:
   - Diagnosis of the lab record: diagnosis-lab.md
   - Open-world discovery: discovery.md
   - Stochastic model and sweep: stochastic.md
+  - Posterior: posterior.md
   - Robust minimum speed: design.md
   - Top-drive models: top_drive.md
   - Top-drive control: control.md

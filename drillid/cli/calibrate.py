@@ -140,8 +140,9 @@ def write_report(result: dict[str, Any], folder: Path) -> list[Path]:
                    "Laplace unless its importance-sampling check (PSIS k > 0.7) fails.")
 @click.option("--posterior-steps", "posterior_steps", type=click.IntRange(min=500),
               default=20000, show_default=True,
-              help="Most sampler steps per walker (a chain stopped there is flagged not "
-                   "converged).")
+              help="Most sampler steps per walker for the law (the PSD's, whose likelihood "
+                   "is far cheaper, three times as many); a chain stopped there is flagged "
+                   "not converged.")
 @out_file_option("Parameter file to write (TOML, read by simulate, sweep, ...).", required=True)
 @report_option("Folder for figures and the summary table.")
 @json_option()

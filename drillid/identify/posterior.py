@@ -81,6 +81,11 @@ METHODS = ("auto", "laplace", "emcee")
 #: Bulk effective sample size every drawn coordinate needs for the sampler to be converged.
 MIN_ESS = 200
 
+#: The PSD block's step cap in units of the law block's (:attr:`Block.step_factor`): on the
+#: shipped record's first 300 s its chain reached R-hat 1.014 at 20000 steps (bulk ESS
+#: 1486), in about 20 s.
+PSD_STEP_FACTOR = 3.0
+
 #: Gaussian draws the PSIS check of the Laplace approximation is made on (at least).
 PSIS_DRAWS = 400
 
@@ -152,6 +157,10 @@ class Block:
         Coordinates -> parameter values by name (what the draws table holds).
     not_drawn
         ``{name: reason}`` for parameters held at their value in every draw.
+    step_factor
+        Multiplies the sampler's step cap for this block (the PSD's likelihood over a few
+        hundred bins costs a hundredth of the law's over tens of thousands of samples, and its
+        curved posterior needs the longer chains).
     """
 
     name: str
@@ -162,6 +171,7 @@ class Block:
     feasible: Callable[[NDArray[np.float64]], bool]
     values: Callable[[NDArray[np.float64]], dict[str, float]]
     not_drawn: dict[str, str] = field(default_factory=dict)
+    step_factor: float = 1.0
 
     def log_posterior(self, x: NDArray[np.float64]) -> float:
         """Flat prior on :attr:`feasible` times the adjusted likelihood."""
@@ -298,7 +308,7 @@ def psd_block(fit: Any) -> Block:
                                                     "fitted"}
     return Block("psd", coordinates, centre, covariance,
                  AdjustedLikelihood(log_likelihood, centre, naive, covariance), feasible,
-                 values, not_drawn)
+                 values, not_drawn, step_factor=PSD_STEP_FACTOR)
 
 
 class Posterior:
@@ -314,7 +324,8 @@ class Posterior:
     walkers
         Ensemble size of the sampler; None for ``max(4 k, 16)`` with ``k`` coordinates.
     max_steps
-        Cap on the sampler's steps per walker (a chain stopped there is flagged not converged).
+        Cap on the sampler's steps per walker (a chain stopped there is flagged not converged);
+        the PSD block's is :data:`PSD_STEP_FACTOR` times larger.
     chunk
         Steps between convergence checks.
     seed
@@ -456,7 +467,7 @@ class Posterior:
                  ) -> tuple[NDArray[np.float64], dict[str, Any]]:
         """``n`` Gaussian draws inside the support, and the PSIS check of the Gaussian (on at
         least :data:`PSIS_DRAWS` draws: Pareto's shape is not estimable from a few)."""
-        import arviz
+        arviz = _arviz()
 
         checked, rejected = self._gaussian(block, max(n, PSIS_DRAWS), rng)
         draws = checked[:n]
@@ -488,6 +499,7 @@ class Posterior:
         sampler.random_state = np.random.RandomState(int(rng.integers(2**31))).get_state()
         state = start
         steps = 0
+        cap = int(self.max_steps * block.step_factor)
         while True:
             # A proposal from a walker at -inf (outside the support) gives inf - inf in emcee's
             # acceptance ratio: rejected, as it should be, but NumPy warns.
@@ -499,7 +511,7 @@ class Posterior:
                         "%.3f, min bulk ESS %.0f", block.name, steps,
                         max(diagnostics["tau"].values()), max(diagnostics["r_hat"].values()),
                         min(diagnostics["ess_bulk"].values()))
-            if diagnostics["converged"] or steps + self.chunk > self.max_steps:
+            if diagnostics["converged"] or steps + self.chunk > cap:
                 break
         converged = diagnostics["converged"]
         r_hats, esses = diagnostics["r_hat"], diagnostics["ess_bulk"]
@@ -524,11 +536,22 @@ class Posterior:
         }
 
 
+def _arviz() -> Any:
+    """arviz, imported without its announcement of the 1.0 refactor (a FutureWarning printed
+    on every import: drillid pins arviz below 1.0)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        import arviz
+    return arviz
+
+
 def _chain_diagnostics(sampler: Any, coordinates: Sequence[str], steps: int) -> dict[str, Any]:
     """Autocorrelation time (emcee), split R-hat and bulk ESS (arviz, walkers as chains) of the
     chain after a burn-in (five autocorrelation times, at least a fifth of the chain: walkers
     start from Laplace draws, some of them in the tails), and whether they meet the rule."""
-    import arviz
+    arviz = _arviz()
 
     tau = np.asarray(sampler.get_autocorr_time(tol=0, quiet=True), dtype=float)
     burn = min(max(int(math.ceil(5 * float(np.max(tau)))), steps // 5), steps // 2)
