@@ -113,7 +113,9 @@ class PosteriorSampler(CommonRandomSampler):
         Realizations of eta per draw.
     **kwargs
         As :class:`~drillid.design.sampler.CommonRandomSampler` (its ``parameters`` are the
-        point estimate: they set the time step and the deterministic threshold).
+        point estimate: they set the time step, and the deterministic runs and bistability
+        checks of the base class are theirs, since a spec's own values are the point
+        estimate's and only :meth:`PosteriorSpec.realize` draws).
     """
 
     def __init__(self, draws: ParameterDraws, etas_per_draw: int = DEFAULT_ETAS_PER_DRAW,
@@ -187,25 +189,6 @@ class PosteriorSampler(CommonRandomSampler):
     def groups(self, n: int) -> np.ndarray:
         """The draw of each of realizations 0..n-1."""
         return (np.arange(n) // self.etas_per_draw) % self.draws.n
-
-    def _point(self) -> CommonRandomSampler:
-        """The point estimate's sampler (deterministic runs and bistability checks)."""
-        if getattr(self, "_point_sampler", None) is None:
-            self._point_sampler = CommonRandomSampler(
-                self.parameters, self.string, duration=self.duration, root_seed=self.root_seed,
-                psd_scale=self.psd_scale, step_speeds=self.step_speeds, start=self.start)
-            self._point_sampler._dt = self._step()
-        return self._point_sampler
-
-    def deterministic_gamma(self, omega: float, changes: Mapping[str, float] | None = None,
-                            start: str | None = None) -> float:
-        """Gamma of the point estimate's deterministic law (eta = 0)."""
-        return self._point().deterministic_gamma(omega, changes, start)
-
-    def bistability(self, omega: float, threshold: float,
-                    changes: Mapping[str, float] | None = None):
-        """The point estimate's bistability check at ``omega`` (see the base class)."""
-        return self._point().bistability(omega, threshold, changes)
 
 
 def variance_decomposition(values: np.ndarray, groups: np.ndarray) -> dict[str, Any]:

@@ -45,6 +45,15 @@ def test_draws_equal_to_the_point_estimate_give_its_realizations_bit_for_bit(mod
         assert np.array_equal(point.gammas(omega, 12), drawn.gammas(omega, 12))
 
 
+def test_deterministic_runs_are_the_point_estimates(model):
+    parameters, string = model
+    b0 = parameters.values["b0"]
+    drawn = PosteriorSampler(_draws(parameters, 20, b0=np.linspace(0.5, 1.5, 20) * b0),
+                             parameters=parameters, string=string, duration=DURATION)
+    point = CommonRandomSampler(parameters, string, duration=DURATION)
+    assert drawn.deterministic_gamma(12.0) == point.deterministic_gamma(12.0)
+
+
 def test_each_draw_serves_its_block_of_realizations_at_every_speed(model):
     # Draws alternate between the printed Coulomb level and one a third of it (realizations
     # 0-4 use draw 0, 5-9 draw 1, ...): the gammas of a block are those of its draw's model.
