@@ -96,7 +96,10 @@ def test_clean_record_loads_without_spikes(tmp_path):
         {
             "time_s": time,
             "bit_speed_rad_s": speed + 0.05 * rng.standard_normal(time.size),
-            "torque_on_bit_Nm": 1.0 + np.exp(-speed / 3) + 0.01 * rng.standard_normal(time.size),
+            # A field torque under a field weight on bit (a few N m under 100 kN reads as kN m
+            # taken for N m, which the unit check refuses).
+            "torque_on_bit_Nm": 5000.0 * (1.0 + np.exp(-speed / 3)
+                                          + 0.01 * rng.standard_normal(time.size)),
             "top_speed_rad_s": 12.6 + 0.02 * rng.standard_normal(time.size),
             "wob_N": 1e5 + 500.0 * rng.standard_normal(time.size),
         }
