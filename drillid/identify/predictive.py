@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from drillid.errors import DataError
+from drillid.errors import DataError, DrillidError
 from drillid.model.draws import ParameterDraws
 
 logger = logging.getLogger(__name__)
@@ -109,20 +109,19 @@ def predictive_check(draws: ParameterDraws, law: Any, string: Any, frame: Any, *
     length = float(time[-1] - time[0])
     duration = warmup_s + length
     rng = np.random.default_rng(seed)
-    rows = rng.choice(draws.n, size=min(n_runs, draws.n), replace=False)
-    simulator = None
+    rows = [int(row) for row in rng.choice(draws.n, size=min(n_runs, draws.n), replace=False)]
+    # One compiled simulator of the string and law serves every draw (values are run inputs).
+    shared = StochasticSimulator(string, law, draws.law_values(rows[0]),
+                                 draws.psd(rows[0])).simulator
     runs: list[dict[str, float]] = []
     failed = 0
     for k, row in enumerate(rows):
-        values = draws.law_values(int(row))
-        if simulator is None:
-            simulator = StochasticSimulator(string, law, values, draws.psd(int(row)))
-        drawn = StochasticSimulator(string, law, values, draws.psd(int(row)),
-                                    simulator=simulator.simulator)
+        drawn = StochasticSimulator(string, law, draws.law_values(row), draws.psd(row),
+                                    simulator=shared)
         try:
             result = drawn.run(omega, duration, np.random.SeedSequence([seed, k]),
                                record_top=False)
-        except Exception as error:  # noqa: BLE001 - a failed run is counted and reported
+        except DrillidError as error:  # a failed run (blow-up, bad eta grid) is counted
             logger.warning("predictive run %d failed: %s", k, error)
             failed += 1
             continue
